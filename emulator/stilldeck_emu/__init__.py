@@ -1,0 +1,1 @@
+"""StillDeck hardware-in-the-loop emulator."""

@@ -1,0 +1,163 @@
+/* Public API of one leg drive: FOC current loop, speed loop, position loop
+ * (PID or BP-PID) and the leg-level protections, in fixed point.
+ *
+ * This is the contract between the control core (firmware/core), the CANopen
+ * layer (firmware/canopen, firmware/app), the target port and the emulator
+ * (through cffi, which parses this file with the '#' lines stripped). Keep it
+ * to fixed-width integer types, enums, structs and prototypes. Existing names,
+ * fields and meanings are stable: extend by appending, never by changing.
+ *
+ * Units at this boundary are plain integers in named units: stroke in um from
+ * mid-stroke (leg 426 mm = 0 um), stroke velocity in um/s, motor speed in
+ * mrad/s (mechanical), currents in mA, voltages in mV, gains in Q16.16.
+ * The full struct sd_drive is defined in drive.h; users that cannot see it
+ * allocate sd_drive_size() bytes (8-byte aligned). */
+#ifndef SD_DRIVE_API_H
+#define SD_DRIVE_API_H
+
+#include <stdint.h>
+#include <stdbool.h>
+#include <stddef.h>
+
+typedef struct sd_drive sd_drive_t;
+
+typedef enum sd_err {
+    SD_OK = 0,
+    SD_ERR_PARAM = -1,   /* argument out of range or inconsistent config */
+    SD_ERR_STATE = -2,   /* not allowed in the present state (e.g. enable with a fault latched) */
+    SD_ERR_RANGE = -3    /* setpoint outside the soft limits */
+} sd_err_t;
+
+typedef enum sd_posctrl {
+    SD_POSCTRL_PID = 0,    /* fixed-gain PID, the paper's baseline */
+    SD_POSCTRL_BPPID = 1   /* PID with gains tuned online by the 3-5-3 BP network */
+} sd_posctrl_t;
+
+typedef enum sd_mode {
+    SD_MODE_POSITION = 0,  /* position loop -> speed loop -> current loop (CSP) */
+    SD_MODE_VELOCITY = 1   /* velocity setpoint -> speed loop -> current loop (CSV) */
+} sd_mode_t;
+
+/* Latched fault bits: set by the protections, cleared only by sd_drive_fault_reset()
+ * once the cause is gone. Any fault disables the power stage. */
+typedef enum sd_fault {
+    SD_FAULT_OVERCURRENT  = 1,    /* |phase current| above i_limit_ma */
+    SD_FAULT_OVERSPEED    = 2,    /* |motor speed| above speed_limit_mrad_s */
+    SD_FAULT_STROKE_LIMIT = 4,    /* actual stroke beyond the soft limits */
+    SD_FAULT_FOLLOWING    = 8,    /* |ref - actual| above the window for longer than the time */
+    SD_FAULT_VBUS_OVER    = 16,
+    SD_FAULT_VBUS_UNDER   = 32,
+    SD_FAULT_CONFIG       = 64    /* configuration rejected at enable */
+} sd_fault_t;
+
+typedef struct sd_drive_config {
+    /* rates */
+    uint32_t current_loop_hz;      /* current (FOC) loop rate, default 20000 */
+    uint16_t speed_div;            /* speed loop runs every speed_div current ticks */
+    uint16_t pos_div;              /* position loop runs every pos_div current ticks */
+    /* motor and sensing */
+    uint16_t pole_pairs;           /* 5 (Table 1) */
+    uint32_t encoder_cpr;          /* encoder counts per motor revolution */
+    int32_t  elec_offset_counts;   /* encoder count at electrical angle 0 (d axis) */
+    uint32_t i_fullscale_ma;       /* phase current giving +2048 counts above midscale 2048 */
+    uint32_t vbus_fullscale_mv;    /* DC-bus voltage giving 4096 counts */
+    /* mechanics (eq. 19): stroke = theta * lead / (2 pi * ratio) */
+    uint32_t screw_lead_um;        /* 10000 */
+    uint32_t reduction_x1000;      /* 1500 for 1:1.5 */
+    /* limits and protections */
+    uint32_t i_limit_ma;           /* overcurrent trip */
+    uint32_t iq_max_ma;            /* speed-loop output (torque) clamp */
+    uint32_t speed_limit_mrad_s;   /* overspeed trip */
+    uint32_t speed_max_mrad_s;     /* position-loop output clamp */
+    int32_t  stroke_min_um;        /* soft limit, default -100000 (leg 326 mm) */
+    int32_t  stroke_max_um;        /* soft limit, default +100000 (leg 526 mm) */
+    uint32_t following_window_um;  /* following-error window */
+    uint32_t following_time_us;    /* time outside the window before the fault */
+    uint32_t vbus_min_mv;
+    uint32_t vbus_max_mv;
+    /* current loop PI (id and iq) */
+    int32_t  cur_kp_q16;           /* V per A, Q16.16 */
+    int32_t  cur_ki_q16;           /* V per A per s, Q16.16 */
+    /* speed loop PI */
+    int32_t  spd_kp_q16;           /* A per (rad/s), Q16.16 */
+    int32_t  spd_ki_q16;           /* A per rad, Q16.16 */
+    /* position loop: PID gains on motor angle (section 4.1: 225, 37.5, 7.5) */
+    uint8_t  posctrl;              /* sd_posctrl_t */
+    int32_t  pid_kp_q16;
+    int32_t  pid_ki_q16;
+    int32_t  pid_kd_q16;
+    /* BP-PID network */
+    int32_t  bp_eta_q16;           /* learning rate, default 0.1 */
+    int32_t  bp_alpha_q16;         /* momentum, default 0.3 */
+    int32_t  bp_kp_scale_q16;      /* Kp = g(out1) * bp_kp_scale, same for Ki, Kd */
+    int32_t  bp_ki_scale_q16;
+    int32_t  bp_kd_scale_q16;
+    uint32_t bp_seed;              /* deterministic weight initialisation */
+} sd_drive_config_t;
+
+/* Inputs sampled for one current-loop period. */
+typedef struct sd_tick_in {
+    uint16_t adc_ia;               /* 12-bit counts, 2048 = 0 A */
+    uint16_t adc_ib;
+    uint16_t adc_vbus;             /* 12-bit counts, 4096 = vbus_fullscale_mv */
+    uint32_t enc_count;            /* raw counter, wraps modulo 2^32; 0 = mid-stroke at power-up */
+} sd_tick_in_t;
+
+typedef struct sd_tick_out {
+    uint16_t duty_q15[3];          /* phase A, B, C: 0..32768 = 0..100 % high-side on time */
+    uint8_t  pwm_enable;           /* 0 = all switches off */
+} sd_tick_out_t;
+
+/* Internal signals for logging and for the CANopen actual values. */
+typedef struct sd_signals {
+    int32_t  pos_ref_um;           /* interpolated stroke reference */
+    int32_t  pos_act_um;           /* stroke from the encoder */
+    int32_t  vel_act_um_s;         /* stroke velocity */
+    int32_t  speed_ref_mrad_s;     /* position-loop output (motor, mechanical) */
+    int32_t  speed_act_mrad_s;
+    int32_t  iq_ref_ma;
+    int32_t  iq_ma;
+    int32_t  id_ma;
+    int32_t  vd_mv;
+    int32_t  vq_mv;
+    int32_t  vbus_mv;
+    uint16_t duty_q15[3];
+    uint16_t theta_e_q16;          /* electrical angle, 65536 = 2 pi */
+    int32_t  kp_q16;               /* live position-loop gains (PID: the fixed ones) */
+    int32_t  ki_q16;
+    int32_t  kd_q16;
+    uint32_t faults;               /* sd_fault_t bits, latched */
+    uint8_t  enabled;
+    uint8_t  mode;                 /* sd_mode_t */
+    uint8_t  posctrl;              /* sd_posctrl_t */
+    uint32_t tick_count;           /* current-loop ticks since init */
+} sd_signals_t;
+
+size_t   sd_drive_size(void);
+void     sd_drive_default_config(sd_drive_config_t *cfg);
+/* Initialise d (sd_drive_size() bytes); validates cfg. Starts disabled. */
+sd_err_t sd_drive_init(sd_drive_t *d, const sd_drive_config_t *cfg);
+/* Replace the configuration; only while disabled (SD_ERR_STATE otherwise). */
+sd_err_t sd_drive_configure(sd_drive_t *d, const sd_drive_config_t *cfg);
+void     sd_drive_get_config(const sd_drive_t *d, sd_drive_config_t *cfg);
+/* One current-loop period: runs FOC every call and the decimated speed and
+ * position loops on their ticks. Never blocks; no division on this path. */
+void     sd_drive_tick(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out);
+/* Power stage on/off. On enable the position reference is set to the actual
+ * position (no jump) and the integrators are cleared. SD_ERR_STATE while a fault is latched. */
+sd_err_t sd_drive_enable(sd_drive_t *d, bool on);
+/* Decelerate to standstill at decel_um_s2 and hold; a new setpoint or mode leaves it. */
+void     sd_drive_quick_stop(sd_drive_t *d, uint32_t decel_um_s2);
+sd_err_t sd_drive_set_mode(sd_drive_t *d, sd_mode_t mode);
+/* Stroke target with velocity feed-forward. interp_us = 0 steps the reference;
+ * otherwise the reference moves linearly from where it is to target_um over
+ * interp_us (CSP interpolation), plus the feed-forward. SD_ERR_RANGE outside the soft limits. */
+sd_err_t sd_drive_set_position_um(sd_drive_t *d, int32_t target_um, int32_t vel_ff_um_s, uint32_t interp_us);
+sd_err_t sd_drive_set_velocity_um_s(sd_drive_t *d, int32_t vel_um_s);
+sd_err_t sd_drive_set_posctrl(sd_drive_t *d, sd_posctrl_t ctrl);
+uint32_t sd_drive_faults(const sd_drive_t *d);
+/* Clear latched faults whose cause is gone; returns the bits still latched. */
+uint32_t sd_drive_fault_reset(sd_drive_t *d);
+void     sd_drive_signals(const sd_drive_t *d, sd_signals_t *s);
+
+#endif

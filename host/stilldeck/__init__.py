@@ -1,0 +1,1 @@
+"""StillDeck host tool."""
