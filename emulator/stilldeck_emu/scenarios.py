@@ -1,0 +1,230 @@
+"""The reference paper's four test cases as deck-motion scenarios.
+
+    regular          heave 60 sin(2 pi t / 2.1) mm, roll = pitch = (2 pi/180) sin(2 pi t / 2.1) rad
+    irregular        Table 2 ship in a JONSWAP sea (Hs 2.5 m, Tp 7.5 s, gamma 3.3,
+                     encounter angle 30 deg, zero speed); heave scaled 1/10, roll
+                     and pitch not (section 4.2)
+    regular-noise    regular + Gaussian sensor noise        (section 4.3)
+    irregular-noise  irregular + Gaussian sensor noise      (section 4.4)
+
+Noise: standard deviation 10 % (heave), 1 % (roll), 1 % (pitch) of the motion's
+amplitude -- the paper's "variance" read as standard deviation (a variance
+cannot be a percentage of an amplitude without depending on the units). The
+amplitude is the sine amplitude for the regular cases and the significant
+amplitude (2 x standard deviation, as Hs/2 for the waves) for the irregular
+ones. White, drawn once per sensor sample (200 Hz), so its bandwidth is the
+100 Hz Nyquist band, held between samples.
+
+All motion is a sum of cosines evaluated in closed form, so `deck_motion(t)`
+takes any array of times, in any order, and its derivatives are exact.
+See docs/ship-motion.md.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import sea, ship
+from .sensor import DeckEstimator, MotionSensor, OscillatorBank, make_sensor
+
+SCENARIOS = ("regular", "irregular", "regular-noise", "irregular-noise")
+SENSORS = ("ideal", "mru")
+
+# Regular case (section 4.1), the 2.1 s period reading (see docs/ship-motion.md).
+REGULAR_PERIOD_S = 2.1
+REGULAR_HEAVE_M = 0.060
+REGULAR_ANGLE_RAD = 2.0 * math.pi / 180.0
+
+# Irregular case (Table 2, section 4.2).
+DEFAULT_HS_M = 2.5
+DEFAULT_TP_S = 7.5
+DEFAULT_HEADING_DEG = 30.0
+DEFAULT_SPEED_MPS = 0.0
+HEAVE_SCALE = 0.1  # model heave = ship heave / 10; roll and pitch unscaled
+
+# Noise cases (sections 4.3, 4.4): std as a fraction of the motion amplitude.
+NOISE_FRACTION = (0.10, 0.01, 0.01)  # heave, roll, pitch
+
+# Sane input ranges (linear wave theory, this vessel).
+HS_MAX_M = 8.0
+TP_RANGE_S = (3.0, 20.0)
+MAX_STEEPNESS = 1.0 / 15.0  # Hs / (g Tp^2 / 2 pi); steeper seas break (DNV-RP-C205 3.5.5)
+SPEED_MAX_MPS = 12.0
+
+
+@dataclass
+class DeckMotion:
+    """Base-platform (deck) motion at the requested times, model units."""
+
+    t: np.ndarray
+    heave_m: np.ndarray
+    heave_v: np.ndarray
+    heave_a: np.ndarray
+    roll_rad: np.ndarray
+    roll_v: np.ndarray
+    roll_a: np.ndarray
+    pitch_rad: np.ndarray
+    pitch_v: np.ndarray
+    pitch_a: np.ndarray
+    wave_elevation_m: np.ndarray  # full-scale wave at the ship's origin
+
+
+@dataclass
+class Scenario:
+    """A deck motion as a sum of components, plus its sensor and estimator.
+
+    Component n is Re(coef[n, d] exp(j (omega[n] t + phase[n]))) for the
+    columns d = heave (model m), roll (rad), pitch (rad), wave elevation (m).
+    """
+
+    name: str
+    seed: int
+    sensor: str
+    omega: np.ndarray        # encounter frequency, rad/s (signed)
+    phase: np.ndarray        # rad
+    coef: np.ndarray         # (N, 4) complex
+    amplitude: tuple         # (heave m, roll rad, pitch rad): noise reference
+    noise_std: tuple         # the case's Gaussian noise std (heave m, roll rad, pitch rad)
+    params: dict = field(default_factory=dict)
+
+    # -- motion ---------------------------------------------------------------
+    def deck_motion(self, t) -> DeckMotion:
+        """Deck motion and its first two derivatives at times t (s)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        jw = 1j * self.omega[:, None]
+        c = self.coef[:, :3]
+        cols = np.concatenate([c, jw * c, jw * jw * c, self.coef[:, 3:4]], axis=1)
+        y = sea.sum_of_cosines(t, self.omega, self.phase, cols)
+        return DeckMotion(
+            t=t,
+            heave_m=y[:, 0], roll_rad=y[:, 1], pitch_rad=y[:, 2],
+            heave_v=y[:, 3], roll_v=y[:, 4], pitch_v=y[:, 5],
+            heave_a=y[:, 6], roll_a=y[:, 7], pitch_a=y[:, 8],
+            wave_elevation_m=y[:, 9],
+        )
+
+    def std(self) -> np.ndarray:
+        """Analytic standard deviation of (heave m, roll rad, pitch rad)."""
+        return np.sqrt(np.sum(np.abs(self.coef[:, :3]) ** 2, axis=0) / 2.0)
+
+    # -- sensing --------------------------------------------------------------
+    def make_sensor(self, seed: int = 0) -> MotionSensor:
+        """The motion sensor of this case (ideal or MRU, plus the case's noise)."""
+        return make_sensor(self.sensor, seed=_check_seed(seed), extra_noise_std=self.noise_std)
+
+    def make_estimator(self) -> DeckEstimator:
+        """Kalman deck-motion estimator tuned to this case's motion and sensor."""
+        sensor = self.make_sensor(0)
+        banks = [OscillatorBank.from_components(np.abs(self.omega), np.abs(self.coef[:, d]) ** 2 / 2.0,
+                                                narrow=self.name.startswith("regular"))
+                 for d in range(3)]
+        return DeckEstimator(banks, dt=1.0 / sensor.rate_hz, meas_std=sensor.total_noise_std(),
+                             latency_s=sensor.latency_s)
+
+    def describe(self) -> dict:
+        """Parameters for reports (JSON-able)."""
+        std = self.std()
+        return dict(self.params, name=self.name, seed=self.seed, sensor=self.sensor,
+                    components=int(self.omega.size),
+                    std={"heave_mm": 1e3 * std[0], "roll_deg": math.degrees(std[1]),
+                         "pitch_deg": math.degrees(std[2])},
+                    noise_std={"heave_mm": 1e3 * self.noise_std[0],
+                               "roll_deg": math.degrees(self.noise_std[1]),
+                               "pitch_deg": math.degrees(self.noise_std[2])})
+
+
+# -- construction ---------------------------------------------------------------
+def _check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def _check_float(name, value, lo, hi, unit):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number ({unit}), got {value!r}")
+    value = float(value)
+    if not lo <= value <= hi:
+        raise ValueError(f"{name} = {value:g} {unit} is out of range [{lo:g}, {hi:g}] {unit}")
+    return value
+
+
+def make_scenario(name: str, *, seed: int = 0, hs=None, tp=None, heading_deg=None,
+                  speed_mps=None, sensor: str = "ideal", spectrum: str = "jonswap",
+                  gamma: float = 3.3, components: int = sea.DEFAULT_COMPONENTS) -> Scenario:
+    """Build one of SCENARIOS. Sea overrides (hs, tp, heading_deg, speed_mps)
+    apply to the irregular cases only. Raises ValueError on bad input."""
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS)}")
+    seed = _check_seed(seed)
+    if sensor not in SENSORS:
+        raise ValueError(f"unknown sensor {sensor!r}; valid: {', '.join(SENSORS)}")
+    noisy = name.endswith("-noise")
+    frac = NOISE_FRACTION if noisy else (0.0, 0.0, 0.0)
+
+    if name.startswith("regular"):
+        given = [k for k, v in (("hs", hs), ("tp", tp), ("heading_deg", heading_deg),
+                                ("speed_mps", speed_mps)) if v is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)} apply to the irregular cases only; "
+                             f"{name!r} is the paper's prescribed sine motion")
+        w = 2.0 * math.pi / REGULAR_PERIOD_S
+        # A sin(w t) = Re(-j A exp(j w t)). The wave column is the full-scale
+        # regular wave the heave would follow (heave / HEAVE_SCALE).
+        amp = np.array([REGULAR_HEAVE_M, REGULAR_ANGLE_RAD, REGULAR_ANGLE_RAD,
+                        REGULAR_HEAVE_M / HEAVE_SCALE])
+        coef = (-1j * amp)[None, :]
+        amplitude = (REGULAR_HEAVE_M, REGULAR_ANGLE_RAD, REGULAR_ANGLE_RAD)
+        params = {"period_s": REGULAR_PERIOD_S, "heave_amplitude_mm": 60.0,
+                  "angle_amplitude_deg": 2.0}
+        return Scenario(name=name, seed=seed, sensor=sensor, omega=np.array([w]),
+                        phase=np.zeros(1), coef=coef, amplitude=amplitude,
+                        noise_std=tuple(f * a for f, a in zip(frac, amplitude)), params=params)
+
+    hs = DEFAULT_HS_M if hs is None else _check_float("hs", hs, 0.0, HS_MAX_M, "m")
+    if hs <= 0.0:
+        raise ValueError(f"hs must be positive (significant wave height, m), got {hs:g}")
+    tp = DEFAULT_TP_S if tp is None else _check_float("tp", tp, *TP_RANGE_S, "s")
+    steep = 2.0 * math.pi * hs / (sea.GRAVITY * tp**2)
+    if steep > MAX_STEEPNESS:
+        tp_min = math.sqrt(2.0 * math.pi * hs / (sea.GRAVITY * MAX_STEEPNESS))
+        raise ValueError(f"sea too steep: Hs {hs:g} m with Tp {tp:g} s has steepness "
+                         f"{steep:.3f} > 1/15 (waves break); use tp >= {tp_min:.2f} s")
+    heading = DEFAULT_HEADING_DEG if heading_deg is None else \
+        _check_float("heading_deg", heading_deg, -360.0, 360.0, "deg")
+    speed = DEFAULT_SPEED_MPS if speed_mps is None else \
+        _check_float("speed_mps", speed_mps, 0.0, SPEED_MAX_MPS, "m/s")
+    if spectrum not in sea.SPECTRA:
+        raise ValueError(f"unknown spectrum {spectrum!r}; valid: {', '.join(sea.SPECTRA)}")
+    gamma = _check_float("gamma", gamma, 1.0, 7.0, "")
+    if isinstance(components, bool) or not isinstance(components, numbers.Integral) \
+            or not 16 <= components <= 4096:
+        raise ValueError(f"components must be an integer in [16, 4096], got {components!r}")
+
+    waves = sea.discretise(hs, tp, seed, name=spectrum, gamma=gamma, n=int(components))
+    beta = math.radians(heading)
+    heave, roll, pitch = ship.rao(waves.omega, beta, speed)
+    we = ship.encounter_frequency(waves.omega, speed, beta)
+    coef = np.stack([HEAVE_SCALE * heave, roll, pitch, np.ones_like(heave)], axis=1)
+    coef = coef * waves.amp[:, None]
+    # A component with negative encounter frequency (overtaking a following
+    # sea) is the conjugate response at |w_e|: Re(c e^{j(-|w|t+p)}) = Re(c* e^{j(|w|t-p)}).
+    coef = np.where((we < 0)[:, None], np.conj(coef), coef)
+    vessel = ship.Vessel()
+    params = {"hs_m": hs, "tp_s": tp, "heading_deg": heading, "speed_mps": speed,
+              "spectrum": spectrum, "gamma": gamma if spectrum == "jonswap" else 1.0,
+              "heave_scale": HEAVE_SCALE,
+              "vessel": {"length_m": vessel.length_m, "breadth_m": vessel.breadth_m,
+                         "draught_m": vessel.draught_m, "block_coefficient": vessel.block_coefficient,
+                         "displacement_t": round(vessel.displacement_t, 1),
+                         "gm_t_m": vessel.gm_t_m, "roll_period_s": vessel.roll_period_s,
+                         "roll_damping": vessel.roll_damping}}
+    scen = Scenario(name=name, seed=seed, sensor=sensor, omega=we, phase=waves.phase,
+                    coef=coef, amplitude=(0.0, 0.0, 0.0), noise_std=(0.0, 0.0, 0.0), params=params)
+    amplitude = tuple(float(2.0 * s) for s in scen.std())  # significant amplitude
+    scen.amplitude = amplitude
+    scen.noise_std = tuple(f * a for f, a in zip(frac, amplitude))
+    return scen
