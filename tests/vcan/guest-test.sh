@@ -1,7 +1,7 @@
 #!/bin/bash
 # The vcan guest's test (runs inside the guest, chrooted into the host's
 # files, vcan0 up; started by init.sh through run-guest.sh). Everything it
-# records goes to $VCAN_OUT, which the host checks afterwards (check_log.py).
+# records goes to $VCAN_OUT, which the host checks afterwards (check_guest.py).
 #
 # Stage 1: python-can socketcan send/receive on vcan0, recorded by candump -l.
 set -uo pipefail
@@ -41,6 +41,20 @@ ip -details -statistics link show "$CH" | sed 's/^/  /'
 candump_start stage1 || fail=1
 python tests/vcan/guest_socketcan.py "$CH" "$OUT/stage1_sent.json" || fail=1
 candump_stop stage1 || fail=1
+
+# The project's own socketcan tests (skipped on hosts without AF_CAN) run
+# here for real: only the test files that mention socketcan, only those tests.
+step "pytest -k socketcan (the tests skipped on the host)"
+files=()
+for f in tests/py/test_*.py; do
+  [ -f "$f" ] && [[ $(<"$f") == *socketcan* ]] && files+=("$f")
+done
+if [ ${#files[@]} -gt 0 ]; then
+  STILLDECK_VCAN=$CH python -m pytest -q -p no:cacheprovider -k socketcan -rs \
+      --junitxml="$OUT/pytest-socketcan.xml" "${files[@]}" || fail=1
+else
+  echo "guest: no socketcan tests in tests/py"
+fi
 
 step "done (fail=$fail)"
 exit $fail

@@ -58,6 +58,11 @@ mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -t devtmpfs dev /host/dev
 mkdir -p /host/dev/pts /host/dev/shm 2>/dev/null
+# devtmpfs has no fd links (udev makes them); bash's <(...) needs /dev/fd
+ln -sf /proc/self/fd /host/dev/fd
+ln -sf /proc/self/fd/0 /host/dev/stdin
+ln -sf /proc/self/fd/1 /host/dev/stdout
+ln -sf /proc/self/fd/2 /host/dev/stderr
 mount -t devpts devpts /host/dev/pts 2>/dev/null
 mount -t tmpfs -o size=64m shm /host/dev/shm
 # not /root: the venv's interpreter may live there (pyenv); HOME is /tmp

@@ -37,7 +37,9 @@ test-vcan: $(STAMP_VENV)
 	tests/vcan/run-guest.sh $(VCAN_DIR) tests/vcan/guest-test.sh $(VCAN_TIMEOUT); rc=$$?; \
 	if [ $$rc = 2 ]; then echo "test-vcan: error: the vcan guest could not run (see above); locally only, STILLDECK_SKIP_VCAN=1 skips it" >&2; exit 1; fi; \
 	[ $$rc = 0 ] || { echo "test-vcan: FAILED: the in-guest test exited $$rc (log: $(VCAN_OUT)/guest.log)" >&2; exit 1; }; \
-	$(PY) tests/vcan/check_log.py frames $(VCAN_OUT)/stage1.log $(VCAN_OUT)/stage1_sent.json || exit 1; \
+	$(PY) tests/vcan/check_guest.py frames $(VCAN_OUT)/stage1.log $(VCAN_OUT)/stage1_sent.json || exit 1; \
+	if [ -f $(VCAN_OUT)/pytest-socketcan.xml ]; then $(PY) tests/vcan/check_guest.py pytest $(VCAN_OUT)/pytest-socketcan.xml || exit 1; \
+	else echo "test-vcan: note: no socketcan pytests in tests/py to run in the guest"; fi; \
 	echo "test-vcan: passed in $$(( $$(date +%s) - t0 )) s (guest $$(cat $(VCAN_OUT)/wall_s) s incl. boot)"
 
 vcan-clean:

@@ -1,14 +1,17 @@
-"""Host-side checks of what the vcan guest recorded with `candump -l vcan0`.
+"""Host-side checks of what the vcan guest left in build/vcan/out/.
 
 Runs on the host after the guest has powered off (no 30x slowdown here):
 
-    check_log.py frames LOG SENT_JSON
+    check_guest.py frames LOG SENT_JSON
         LOG must hold exactly the frames in SENT_JSON (guest_socketcan.py), in order.
-    check_log.py canopen LOG DBC [--nodes 1-6] [--mru 0x30] [--json OUT]
+    check_guest.py canopen LOG DBC [--nodes 1-6] [--mru 0x30] [--json OUT]
         Classifies every frame by CANopen function code and prints the counts;
         decodes every frame the DBC describes with cantools; fails unless the
         log shows boot-up, heartbeat, SYNC and PDO frames of the expected
         nodes and every DBC-described frame decodes.
+    check_guest.py pytest JUNIT_XML
+        The project's socketcan tests ran in the guest: at least one test,
+        none failed, none skipped (a skip there means vcan0 did not work).
 
 Exit status 0 = pass, 1 = the log does not show what it must, 2 = usage/IO.
 """
@@ -25,7 +28,7 @@ def read_log(path):
     try:
         return list(can.LogReader(path))
     except (OSError, ValueError) as e:
-        raise SystemExit(f"check_log: error: cannot read {path}: {e}")
+        raise SystemExit(f"check_guest: error: cannot read {path}: {e}")
 
 
 def cmd_frames(args):
@@ -42,10 +45,35 @@ def cmd_frames(args):
         if not ok:
             errors.append(f"frame {i}: sent {s}, log has {m}")
     for e in errors:
-        print("check_log: FAIL:", e)
-    print(f"check_log: {args.log}: {len(got)} frames, "
+        print("check_guest: FAIL:", e)
+    print(f"check_guest: {args.log}: {len(got)} frames, "
           + ("identical to the sent set" if not errors else f"{len(errors)} mismatches"))
     return 1 if errors else 0
+
+
+def cmd_pytest(args):
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(args.junit).getroot()
+    except (OSError, ET.ParseError) as e:
+        print(f"check_guest: FAIL: no pytest result from the guest ({args.junit}: {e})")
+        return 1
+    cases = root.iter("testcase")
+    ran, bad = 0, []
+    for c in cases:
+        ran += 1
+        name = f"{c.get('classname')}::{c.get('name')}"
+        for tag in ("failure", "error", "skipped"):
+            el = c.find(tag)
+            if el is not None:
+                bad.append(f"{name} {tag}: {(el.get('message') or '').strip()[:200]}")
+    if not ran:
+        bad.append("no socketcan test ran in the guest")
+    for b in bad:
+        print("check_guest: FAIL:", b)
+    print(f"check_guest: {ran} socketcan pytest(s) ran in the guest, {ran - len(bad)} passed")
+    return 1 if bad else 0
 
 
 def classify(m):
@@ -93,7 +121,7 @@ def cmd_canopen(args):
     try:
         db = cantools.database.load_file(args.dbc, strict=False)
     except Exception as e:  # cantools raises several parser error types
-        raise SystemExit(f"check_log: error: cannot load DBC {args.dbc}: {e}")
+        raise SystemExit(f"check_guest: error: cannot load DBC {args.dbc}: {e}")
     by_id = {msg.frame_id: msg for msg in db.messages}
     nodes = parse_nodes(args.nodes)
     mru = int(args.mru, 0)
@@ -146,14 +174,14 @@ def cmd_canopen(args):
     if args.json:
         with open(args.json, "w") as f:
             json.dump(summary, f, indent=1)
-    print(f"check_log: {args.log}: {len(frames)} frames over {summary['span_s']} s")
+    print(f"check_guest: {args.log}: {len(frames)} frames over {summary['span_s']} s")
     print("  by type: " + ", ".join(f"{k} {v}" for k, v in summary["by_type"].items()))
     for n, c in summary["by_node"].items():
         print(f"  node {n}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
     print(f"  decoded with the DBC: {summary['dbc_decoded_total']} frames ("
           + ", ".join(f"{k} {v}" for k, v in summary["dbc_decoded"].items()) + ")")
     for p in problems:
-        print("check_log: FAIL:", p)
+        print("check_guest: FAIL:", p)
     return 1 if problems else 0
 
 
@@ -169,11 +197,13 @@ def main(argv=None):
     c.add_argument("--nodes", default="1-6", help="drive node-IDs that must boot and beat (default 1-6)")
     c.add_argument("--mru", default="0x30", help="motion reference unit node-ID (default 0x30)")
     c.add_argument("--json", help="write the counts as JSON here")
+    p = sub.add_parser("pytest", help="the in-guest socketcan pytests passed, none skipped")
+    p.add_argument("junit")
     args = ap.parse_args(argv)
     try:
-        return cmd_frames(args) if args.cmd == "frames" else cmd_canopen(args)
+        return {"frames": cmd_frames, "canopen": cmd_canopen, "pytest": cmd_pytest}[args.cmd](args)
     except (OSError, ValueError, KeyError) as e:
-        print(f"check_log: error: {e}", file=sys.stderr)
+        print(f"check_guest: error: {e}", file=sys.stderr)
         return 2
 
 
