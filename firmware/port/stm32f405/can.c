@@ -1,0 +1,177 @@
+#include "can.h"
+#include "f405_regs.h"
+#include "gpio.h"
+
+/* Bounds for the mode-change handshakes. Entering init mode takes a few CAN
+ * clocks; leaving it needs 11 recessive bits (11 us at 1 Mbit/s) on the bus.
+ * Each poll is ~10 cycles, so these are ~6 ms at 168 MHz. */
+#define INAK_TIMEOUT_LOOPS 100000u
+
+typedef struct can_state {
+    volatile uint8_t head, tail;          /* ring: IRQ writes head, main loop tail */
+    sd_can_frame_t ring[TGT_CAN_RING];
+    uint8_t present;
+    volatile uint8_t last_boff, last_epv;   /* error state seen by the last SCE IRQ */
+    volatile uint32_t bus_off_events, passive_events, rx_frames, rx_overruns, tx_frames;
+} can_state_t;
+
+static can_state_t g_can;
+
+static int wait_inak(uint32_t want)
+{
+    for (uint32_t n = INAK_TIMEOUT_LOOPS; n; n--) {
+        if ((REG32(CAN1_BASE + CAN_MSR) & CAN_MSR_INAK) == want) return 1;
+    }
+    return 0;
+}
+
+/* 16-bit filter word for a standard identifier: STID[10:0] at [15:5], RTR [4], IDE [3]. */
+static uint32_t f16(uint32_t stid) { return (stid & 0x7FFu) << 5; }
+
+static void setup_filters(uint8_t node_id)
+{
+    REG32(CAN1_BASE + CAN_FMR) |= CAN_FMR_FINIT;
+    REG32(CAN1_BASE + CAN_FA1R) = 0u;
+    REG32(CAN1_BASE + CAN_FS1R) = 0u;            /* 16-bit scale */
+    REG32(CAN1_BASE + CAN_FM1R) = 0u;            /* mask mode */
+    REG32(CAN1_BASE + CAN_FFA1R) = 0u;           /* all to FIFO 0 */
+    const uint32_t ide = 1u << 3;                /* IDE must be 0: standard frames only */
+    if (node_id == 0u) {
+        REG32(CAN1_BASE + CAN_FR1(0)) = (ide << 16) | 0u;       /* any standard id */
+        REG32(CAN1_BASE + CAN_FR2(0)) = (ide << 16) | 0u;
+        REG32(CAN1_BASE + CAN_FA1R) = 1u;
+    } else {
+        /* Bank 0: low 7 bits = own node-ID (SDO, RPDOs, NMT error control of
+         * this node) | low 7 bits = 0 (NMT 0x000, SYNC 0x080, TIME 0x100).
+         * Bank 1: low 7 bits = 0x30 (the motion reference unit: TPDO 0x1B0,
+         * heartbeat 0x730) | LSS master 0x7E5 exactly. */
+        const uint32_t m7 = f16(0x7Fu) | ide, exact = f16(0x7FFu) | ide;
+        REG32(CAN1_BASE + CAN_FR1(0)) = (m7 << 16) | f16(node_id);
+        REG32(CAN1_BASE + CAN_FR2(0)) = (m7 << 16) | f16(0u);
+        REG32(CAN1_BASE + CAN_FR1(1)) = (m7 << 16) | f16(0x30u);
+        REG32(CAN1_BASE + CAN_FR2(1)) = (exact << 16) | f16(0x7E5u);
+        REG32(CAN1_BASE + CAN_FA1R) = 3u;
+    }
+    REG32(CAN1_BASE + CAN_FMR) &= ~CAN_FMR_FINIT;
+}
+
+tgt_can_err_t tgt_can_init(uint8_t node_id)
+{
+    g_can.present = 0u;
+    REG32(RCC_BASE + RCC_AHB1ENR) |= RCC_AHB1ENR_GPIOB;
+    REG32(RCC_BASE + RCC_APB1ENR) |= RCC_APB1ENR_CAN1;
+    tgt_gpio_input_pullup(GPIOB_BASE, 8u, 9u);
+    tgt_gpio_af(GPIOB_BASE, 9u, 9u);
+
+    REG32(CAN1_BASE + CAN_MCR) = CAN_MCR_INRQ;    /* leave sleep, request init */
+    if (!wait_inak(CAN_MSR_INAK)) return TGT_CAN_ERR_ABSENT;
+
+    REG32(CAN1_BASE + CAN_MCR) = CAN_MCR_INRQ | CAN_MCR_ABOM | CAN_MCR_TXFP;
+    /* SJW-1 = 0, TS2-1 = 1, TS1-1 = 10, BRP-1 = 2. */
+    REG32(CAN1_BASE + CAN_BTR) = (0u << 24) | (1u << 20) | (10u << 16) | 2u;
+    setup_filters(node_id);
+    REG32(CAN1_BASE + CAN_IER) = CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_EWGIE |
+                                 CAN_IER_EPVIE | CAN_IER_BOFIE | CAN_IER_ERRIE;
+    NVIC_IPR_BYTE(IRQ_CAN1_RX0) = 0x40u;
+    NVIC_IPR_BYTE(IRQ_CAN1_SCE) = 0x40u;
+    REG32(NVIC_ISER(IRQ_CAN1_RX0 / 32)) = 1u << (IRQ_CAN1_RX0 % 32);
+    REG32(NVIC_ISER(IRQ_CAN1_SCE / 32)) = 1u << (IRQ_CAN1_SCE % 32);
+    g_can.present = 1u;
+
+    REG32(CAN1_BASE + CAN_MCR) &= ~CAN_MCR_INRQ;
+    /* Without a bus the controller waits for 11 recessive bits; it joins by
+     * itself when they come, so this is reported, not fatal. */
+    if (!wait_inak(0u)) return TGT_CAN_ERR_NOSYNC;
+    return TGT_CAN_OK;
+}
+
+bool tgt_can_send(const sd_can_frame_t *f)
+{
+    if (!g_can.present || f->dlc > 8u || f->id > 0x7FFu) return false;
+    uint32_t tsr = REG32(CAN1_BASE + CAN_TSR);
+    uint32_t mb;
+    if (tsr & CAN_TSR_TME(0)) mb = 0u;
+    else if (tsr & CAN_TSR_TME(1)) mb = 1u;
+    else if (tsr & CAN_TSR_TME(2)) mb = 2u;
+    else return false;
+    const uint8_t *d = f->data;
+    REG32(CAN1_BASE + CAN_TDTR(mb)) = f->dlc;
+    REG32(CAN1_BASE + CAN_TDLR(mb)) = (uint32_t)d[0] | ((uint32_t)d[1] << 8) | ((uint32_t)d[2] << 16) | ((uint32_t)d[3] << 24);
+    REG32(CAN1_BASE + CAN_TDHR(mb)) = (uint32_t)d[4] | ((uint32_t)d[5] << 8) | ((uint32_t)d[6] << 16) | ((uint32_t)d[7] << 24);
+    REG32(CAN1_BASE + CAN_TIR(mb)) = (f->id << 21) | (f->rtr ? CAN_TIR_RTR : 0u) | CAN_TIR_TXRQ;
+    g_can.tx_frames++;
+    return true;
+}
+
+void CAN1_RX0_IRQHandler(void)
+{
+    uint32_t n = 3u;   /* FIFO depth: never loop on a stuck FMP0 */
+    while (n-- && (REG32(CAN1_BASE + CAN_RF0R) & CAN_RF0R_FMP0)) {
+        uint32_t rir = REG32(CAN1_BASE + CAN_RI0R);
+        uint32_t rdt = REG32(CAN1_BASE + CAN_RDT0R);
+        uint32_t lo = REG32(CAN1_BASE + CAN_RDL0R), hi = REG32(CAN1_BASE + CAN_RDH0R);
+        REG32(CAN1_BASE + CAN_RF0R) = CAN_RF0R_RFOM0;   /* release the slot */
+        if (rir & (1u << 2)) continue;                   /* extended id: not CANopen here */
+        uint8_t head = g_can.head, next = (uint8_t)((head + 1u) % TGT_CAN_RING);
+        if (next == g_can.tail) {
+            g_can.rx_overruns++;
+            continue;
+        }
+        sd_can_frame_t *f = &g_can.ring[head];
+        f->id = rir >> 21;
+        f->rtr = (uint8_t)((rir >> 1) & 1u);
+        f->dlc = (uint8_t)(rdt & 0xFu);
+        if (f->dlc > 8u) f->dlc = 8u;
+        for (uint32_t i = 0; i < 4u; i++) {
+            f->data[i] = (uint8_t)(lo >> (8u * i));
+            f->data[4u + i] = (uint8_t)(hi >> (8u * i));
+        }
+        g_can.head = next;
+        g_can.rx_frames++;
+    }
+    if (REG32(CAN1_BASE + CAN_RF0R) & CAN_RF0R_FOVR0) {
+        REG32(CAN1_BASE + CAN_RF0R) = CAN_RF0R_FOVR0;
+        g_can.rx_overruns++;
+    }
+}
+
+void CAN1_SCE_IRQHandler(void)
+{
+    /* Count entries into error-passive and bus-off (edges, not levels). ABOM
+     * lets the controller recover by itself after 128 x 11 recessive bits. */
+    uint32_t esr = REG32(CAN1_BASE + CAN_ESR);
+    uint8_t boff = (uint8_t)((esr >> 2) & 1u), epv = (uint8_t)((esr >> 1) & 1u);
+    if (boff && !g_can.last_boff) g_can.bus_off_events++;
+    if (epv && !g_can.last_epv) g_can.passive_events++;
+    g_can.last_boff = boff;
+    g_can.last_epv = epv;
+    REG32(CAN1_BASE + CAN_MSR) = CAN_MSR_ERRI;         /* rc_w1 */
+}
+
+bool tgt_can_pop(sd_can_frame_t *f)
+{
+    uint8_t tail = g_can.tail;
+    if (tail == g_can.head) return false;
+    *f = g_can.ring[tail];
+    g_can.tail = (uint8_t)((tail + 1u) % TGT_CAN_RING);
+    return true;
+}
+
+void tgt_can_status(tgt_can_status_t *st)
+{
+    uint32_t esr = g_can.present ? REG32(CAN1_BASE + CAN_ESR) : 0u;
+    st->present = g_can.present;
+    st->tec = (uint8_t)(esr >> 16);
+    st->rec = (uint8_t)(esr >> 24);
+    st->lec = (uint8_t)((esr >> 4) & 7u);
+    st->bus_off = (uint8_t)((esr & CAN_ESR_BOFF) ? 1u : 0u);
+    /* Recovery raises no interrupt: forget the old state here so the next
+     * bus-off / passive entry is counted again. */
+    if (!st->bus_off) g_can.last_boff = 0u;
+    if (!(esr & (1u << 1))) g_can.last_epv = 0u;
+    st->bus_off_events = g_can.bus_off_events;
+    st->passive_events = g_can.passive_events;
+    st->rx_frames = g_can.rx_frames;
+    st->rx_overruns = g_can.rx_overruns;
+    st->tx_frames = g_can.tx_frames;
+}

@@ -1,0 +1,16 @@
+/* Independent watchdog on the ~32 kHz LSI. Once started it cannot be stopped;
+ * the main loop kicks it every millisecond. */
+#ifndef TGT_IWDG_H
+#define TGT_IWDG_H
+
+#include <stdint.h>
+#include <stdbool.h>
+
+/* timeout_ms 1..8000 (prescaler chosen to fit). Returns false if the
+ * prescaler/reload update never completed (bounded wait). */
+bool tgt_iwdg_start(uint32_t timeout_ms);
+void tgt_iwdg_kick(void);
+/* The last reset was caused by the watchdog (read once at boot, then cleared). */
+bool tgt_iwdg_caused_reset(void);
+
+#endif

@@ -1,0 +1,237 @@
+/* StillDeck drive firmware, STM32F405 target.
+ *
+ * Contexts:
+ *   TIM1 break IRQ (prio 0)   latch a hardware fault, bridge already off
+ *   ADC IRQ (prio 1, 20 kHz)  current loop; speed/position loops decimated in sd_drive_tick
+ *   CAN RX0/SCE IRQ (prio 4)  frames into a ring, error-state counting
+ *   SysTick (prio 12, 1 kHz)  millisecond counter that paces the main loop
+ *   main loop (thread)        CANopen: drain RX ring -> node, process, TX queue
+ *                             -> mailboxes; watchdog; 1 Hz status line
+ * The main loop touches the node (and so the drive) only with BASEPRI masking
+ * the ADC IRQ, so the current loop never sees a half-updated setpoint.
+ * Every hardware wait is bounded; a peripheral that does not answer is marked
+ * absent in the banner and the firmware runs on without it (QEMU: RCC, TIM1,
+ * bxCAN, IWDG and the flash interface are not modelled). */
+#include <stdint.h>
+#include <stdbool.h>
+#include "adc.h"
+#include "can.h"
+#include "clock.h"
+#include "control.h"
+#include "encoder.h"
+#include "f405_regs.h"
+#include "image_header.h"
+#include "iwdg.h"
+#include "port_f405.h"
+#include "pwm.h"
+#include "systick.h"
+#include "usart.h"
+#include "drive_api.h"
+#if TGT_HAVE_NODE
+#include "node_api.h"
+#endif
+
+#ifndef TGT_VERSION
+#define TGT_VERSION "0.0.0"
+#endif
+#ifndef TGT_NODE_ID
+#define TGT_NODE_ID 1
+#endif
+#define TGT_PWM_HZ       20000u
+#define TGT_DEAD_NS      500u
+#define TGT_IWDG_MS      100u
+#define TGT_MEM_BYTES    (48u * 1024u)   /* drive or node instance (sd_*_size() checked at boot) */
+
+#if TGT_HAVE_CORE
+static uint64_t g_mem[TGT_MEM_BYTES / 8u];
+#endif
+static sd_port_t g_port;
+static tgt_port_ctx_t g_port_ctx;
+static tgt_ctl_t g_ctl;
+
+void ADC_IRQHandler(void)
+{
+    tgt_adc_ack();
+#if TGT_HAVE_CORE
+    if (g_ctl.drive) tgt_ctl_step(&g_ctl);
+#endif
+}
+
+static inline uint32_t crit_enter(void)
+{
+    uint32_t old;
+    __asm volatile("mrs %0, basepri" : "=r"(old));
+    __asm volatile("msr basepri, %0" : : "r"(0x10u) : "memory");   /* masks ADC and below */
+    return old;
+}
+
+static inline void crit_exit(uint32_t old)
+{
+    __asm volatile("msr basepri, %0" : : "r"(old) : "memory");
+}
+
+static void say(const char *s) { tgt_usart_puts(s); }
+
+static void say_kv(const char *k, uint32_t v)
+{
+    say(k);
+    tgt_usart_put_u32(v);
+}
+
+static const char *can_state_name(tgt_can_err_t e)
+{
+    switch (e) {
+    case TGT_CAN_OK: return "1 Mbit/s, on bus";
+    case TGT_CAN_ERR_NOSYNC: return "1 Mbit/s, waiting for bus idle";
+    default: return "absent (init-mode request timed out)";
+    }
+}
+
+int main(void)
+{
+    uint32_t clk = tgt_clock_init();
+    tgt_systick_init(TGT_SYSCLK_HZ);
+    tgt_usart_init(TGT_APB2_HZ, 115200u);
+    bool wd_reset = tgt_iwdg_caused_reset();
+
+    say("\nStillDeck drive firmware v" TGT_VERSION " (stm32f405");
+    say(TGT_SLOT_ORIGIN == TGT_SLOT_A ? ", slot A)" : ", slot B)");
+    say_kv(" node-id ", TGT_NODE_ID);
+    say("\nclock: ");
+    say((clk & TGT_CLK_HSI_FALLBACK) ? "HSI 16 MHz (HSE start-up timed out)" : "HSE 8 MHz");
+    say((clk & TGT_CLK_PLL_UNLOCKED) ? ", PLL lock timed out\n" : " -> PLL 168 MHz\n");
+    if (wd_reset) say("reset: by the independent watchdog\n");
+
+    tgt_port_init(&g_port, &g_port_ctx, TGT_SLOT_ORIGIN);
+    g_ctl.port = &g_port;
+
+    sd_drive_t *drive = 0;
+#if TGT_HAVE_CORE
+    sd_drive_config_t cfg;
+    sd_drive_default_config(&cfg);
+    cfg.current_loop_hz = TGT_PWM_HZ;
+#if TGT_HAVE_NODE
+    void *node = g_mem;
+    say_kv("node: ", (uint32_t)sd_node_size());
+    if (sd_node_size() <= sizeof g_mem && sd_node_init(node, TGT_NODE_ID, &cfg) == SD_OK) {
+        drive = sd_node_drive(node);
+        say(" bytes, CANopen CiA 301/402 up\n");
+    } else {
+        node = 0;
+        say(" bytes: init failed, drive not started\n");
+    }
+#else
+    say_kv("drive: ", (uint32_t)sd_drive_size());
+    if (sd_drive_size() <= sizeof g_mem && sd_drive_init((sd_drive_t *)(void *)g_mem, &cfg) == SD_OK) {
+        drive = (sd_drive_t *)(void *)g_mem;
+        say(" bytes (no CANopen node in this build)\n");
+    } else {
+        say(" bytes: init failed, drive not started\n");
+    }
+#endif
+#else
+    say("drive: control core not linked in this build\n");
+#endif
+
+    say("encoder: ");
+    say(tgt_encoder_init() == TGT_ENC_OK ? "TIM5 quadrature x4 + index\n" : "absent\n");
+    tgt_adc_err_t adc_rc = tgt_adc_init();
+    say("adc: ");
+    say(adc_rc == TGT_ADC_OK ? "ADC1 injected IA/IB/VBUS on TIM1 CC4\n" : "absent\n");
+    /* The drive is attached before TIM1 starts: the first trigger may come
+     * right after tgt_pwm_init. */
+    g_ctl.drive = drive;
+    uint32_t dead_ns = 0u;
+    (void)tgt_pwm_dtg(TGT_DEAD_NS, &dead_ns);
+    tgt_pwm_err_t pwm_rc = tgt_pwm_init(TGT_PWM_HZ, TGT_DEAD_NS);
+    say("pwm: ");
+    if (pwm_rc == TGT_PWM_OK) {
+        say_kv("TIM1 centre-aligned ", TGT_PWM_HZ / 1000u);
+        say_kv(" kHz, dead time ", dead_ns);
+        say(" ns, break on PB12\n");
+    } else {
+        say("TIM1 absent: power stage stays off, current loop not triggered\n");
+    }
+    tgt_can_err_t can_rc = tgt_can_init(TGT_NODE_ID);
+    say("can1: ");
+    say(can_state_name(can_rc));
+    say("\n");
+    say(tgt_iwdg_start(TGT_IWDG_MS) ? "iwdg: 100 ms\n" : "iwdg: no update acknowledge (absent?)\n");
+    say("main loop: 1 kHz SysTick\n");
+    tgt_usart_flush();
+
+    uint32_t last_ms = tgt_millis(), last_us = tgt_micros(), next_status = last_ms + 1000u;
+    uint32_t loops = 0u;
+#if TGT_HAVE_NODE
+    sd_can_frame_t tx;
+    bool tx_pending = false;
+#endif
+    for (;;) {
+        while (tgt_millis() == last_ms) __asm volatile("wfi");
+        last_ms = tgt_millis();
+        uint32_t now_us = tgt_micros(), dt_us = now_us - last_us;
+        last_us = now_us;
+        loops++;
+#if TGT_HAVE_NODE
+        if (node) {
+            sd_can_frame_t rx;
+            while (tgt_can_pop(&rx)) {
+                uint32_t k = crit_enter();
+                sd_node_rx(node, &rx);
+                crit_exit(k);
+            }
+            uint32_t k = crit_enter();
+            sd_node_process(node, dt_us);
+            crit_exit(k);
+            for (;;) {
+                if (!tx_pending) {
+                    k = crit_enter();
+                    tx_pending = sd_node_tx_pop(node, &tx);
+                    crit_exit(k);
+                    if (!tx_pending) break;
+                }
+                if (!tgt_can_send(&tx)) {
+                    /* No mailbox free (or no CAN): keep it, retry next loop.
+                     * Without a controller the queue is dropped instead. */
+                    tgt_can_status_t cs;
+                    tgt_can_status(&cs);
+                    if (!cs.present) tx_pending = false;
+                    else break;
+                } else {
+                    tx_pending = false;
+                }
+            }
+        }
+#else
+        (void)dt_us;
+#endif
+        tgt_iwdg_kick();
+        tgt_usart_pump();
+        if ((int32_t)(last_ms - next_status) >= 0) {
+            next_status += 1000u;
+            tgt_can_status_t cs;
+            tgt_can_status(&cs);
+            uint32_t faults = 0u;
+#if TGT_HAVE_CORE
+            sd_signals_t sig;
+            if (drive) {
+                sd_drive_signals(drive, &sig);
+                faults = sig.faults;
+            }
+#endif
+            say_kv("alive t=", last_ms);
+            say_kv(" loops=", loops);
+            say_kv(" isr=", g_ctl.ticks);
+            say(" can=");
+            say(!cs.present ? "absent" : cs.bus_off ? "bus-off" : "ok");
+            say_kv(" tec=", cs.tec);
+            say_kv(" rec=", cs.rec);
+            say_kv(" boff=", cs.bus_off_events);
+            say_kv(" rx=", cs.rx_frames);
+            say_kv(" tx=", cs.tx_frames);
+            say(" faults=0x");
+            tgt_usart_put_hex(faults, 4u);
+            say(tgt_pwm_break_latched() ? " BREAK\n" : "\n");
+        }
+    }
+}

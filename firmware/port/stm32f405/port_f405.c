@@ -1,0 +1,133 @@
+#include "port_f405.h"
+#include <string.h>
+#include "adc.h"
+#include "can.h"
+#include "encoder.h"
+#include "flash.h"
+#include "image_header.h"
+#include "iwdg.h"
+#include "pwm.h"
+#include "systick.h"
+#include "usart.h"
+
+#define NVM_PARAM_OFF  0x08000u     /* parameter store + boot control: 0x8000..0x1FFFF */
+#define NVM_PARAM_END  0x20000u
+#define IWDG_RUN_MS    100u
+#define IWDG_FLASH_MS  8000u        /* a 128K sector erase takes up to 4 s */
+
+static void p_read_adc(void *ctx, uint16_t *ia, uint16_t *ib, uint16_t *vbus)
+{
+    (void)ctx;
+    tgt_adc_read(ia, ib, vbus);
+}
+
+static uint32_t p_read_encoder(void *ctx)
+{
+    (void)ctx;
+    return tgt_encoder_count();
+}
+
+static void p_write_pwm(void *ctx, const uint16_t duty_q15[3], bool enable)
+{
+    (void)ctx;
+    tgt_pwm_write(duty_q15, enable);
+}
+
+static bool p_can_send(void *ctx, const sd_can_frame_t *f)
+{
+    (void)ctx;
+    return tgt_can_send(f);
+}
+
+static uint32_t p_time_us(void *ctx)
+{
+    (void)ctx;
+    return tgt_micros();
+}
+
+static int writable(const tgt_port_ctx_t *c, uint32_t off, uint32_t len)
+{
+    if (len == 0u || len > TGT_FLASH_SIZE || off > TGT_FLASH_SIZE - len) return 0;
+    if (off >= NVM_PARAM_OFF && off + len <= NVM_PARAM_END) return 1;
+    return off >= c->other_slot_off && off + len <= c->other_slot_off + TGT_SLOT_SIZE;
+}
+
+static int32_t p_nvm_read(void *ctx, uint32_t addr, uint8_t *buf, uint32_t len)
+{
+    (void)ctx;
+    if (len > TGT_FLASH_SIZE || addr > TGT_FLASH_SIZE - len) return TGT_NVM_ERR_RANGE;
+    memcpy(buf, (const void *)(uintptr_t)(TGT_FLASH_BASE + addr), len);
+    return 0;
+}
+
+static int32_t p_nvm_write(void *ctx, uint32_t addr, const uint8_t *buf, uint32_t len)
+{
+    tgt_port_ctx_t *c = ctx;
+    if (!writable(c, addr, len)) return TGT_NVM_ERR_RANGE;
+    if (tgt_pwm_enabled()) return TGT_NVM_ERR_BUSY;
+    tgt_flash_err_t e = tgt_flash_program(TGT_FLASH_BASE + addr, buf, len);
+    if (e != TGT_FLASH_OK) {
+        c->last_flash_err = e;
+        return TGT_NVM_ERR_FLASH;
+    }
+    return 0;
+}
+
+/* Erases every sector that [addr, addr+len) touches; addr must be a sector start. */
+static int32_t p_nvm_erase(void *ctx, uint32_t addr, uint32_t len)
+{
+    tgt_port_ctx_t *c = ctx;
+    uint32_t start = 0u, size = 0u;
+    if (!writable(c, addr, len)) return TGT_NVM_ERR_RANGE;
+    int32_t s = tgt_flash_sector(TGT_FLASH_BASE + addr, &start, &size);
+    if (s < 0 || start != TGT_FLASH_BASE + addr) return TGT_NVM_ERR_RANGE;
+    uint32_t end_abs = TGT_FLASH_BASE + addr + len;
+    uint32_t last_start = 0u, last_size = 0u;
+    (void)tgt_flash_sector(end_abs - 1u, &last_start, &last_size);
+    if (!writable(c, addr, last_start + last_size - (TGT_FLASH_BASE + addr))) return TGT_NVM_ERR_RANGE;
+    if (tgt_pwm_enabled()) return TGT_NVM_ERR_BUSY;
+    (void)tgt_iwdg_start(IWDG_FLASH_MS);
+    int32_t rc = 0;
+    for (uint32_t a = start; a < end_abs; a += size) {
+        s = tgt_flash_sector(a, &start, &size);
+        tgt_flash_err_t e = tgt_flash_erase_sector((uint32_t)s);
+        tgt_iwdg_kick();
+        if (e != TGT_FLASH_OK) {
+            c->last_flash_err = e;
+            rc = TGT_NVM_ERR_FLASH;
+            break;
+        }
+    }
+    (void)tgt_iwdg_start(IWDG_RUN_MS);
+    return rc;
+}
+
+static void p_watchdog_kick(void *ctx)
+{
+    (void)ctx;
+    tgt_iwdg_kick();
+}
+
+static void p_log(void *ctx, const char *text)
+{
+    (void)ctx;
+    tgt_usart_puts(text);
+}
+
+void tgt_port_init(sd_port_t *port, tgt_port_ctx_t *ctx, uint32_t run_slot_addr)
+{
+    ctx->run_slot_off = run_slot_addr - TGT_FLASH_BASE;
+    ctx->other_slot_off = (run_slot_addr == TGT_SLOT_A ? TGT_SLOT_B : TGT_SLOT_A) - TGT_FLASH_BASE;
+    ctx->last_flash_err = 0;
+    port->ctx = ctx;
+    port->read_adc = p_read_adc;
+    port->read_encoder = p_read_encoder;
+    port->write_pwm = p_write_pwm;
+    port->can_send = p_can_send;
+    port->time_us = p_time_us;
+    port->nvm_read = p_nvm_read;
+    port->nvm_write = p_nvm_write;
+    port->nvm_erase = p_nvm_erase;
+    port->watchdog_kick = p_watchdog_kick;
+    port->log = p_log;
+}

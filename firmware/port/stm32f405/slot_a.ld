@@ -1,0 +1,7 @@
+INCLUDE f405_map.ld
+MEMORY
+{
+    SLOT (rx)  : ORIGIN = 0x08020000, LENGTH = 384K
+    RAM  (rwx) : ORIGIN = 0x20000100, LENGTH = 128K - 256
+}
+INCLUDE f405_app_common.ld

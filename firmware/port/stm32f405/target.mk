@@ -1,0 +1,96 @@
+# STM32F405 target image (target firmware engineer). Included by the top-level
+# Makefile. Builds the boot stub and the application for slot A (or B), the
+# QEMU checks (boot, bit-exactness) and the Cortex-M4 instruction benchmark.
+#
+#   make target            build/target/stilldeck-f405.{elf,bin,hex} + boot stub, size
+#   make flash             OpenOCD (ST-LINK); TGT_FLASHER=st-flash for stlink-tools
+#   make test-qemu-boot    banner + alive lines on -M netduinoplus2
+#   make test-qemu-bitexact  Cortex-M4 core outputs == host outputs, bit for bit
+#   make bench-target      instructions per call from QEMU's execution trace
+
+TGT_DIR    := firmware/port/stm32f405
+TGT_BUILD  := $(BUILD)/target
+TGT_CC     := arm-none-eabi-gcc
+TGT_OBJCOPY := arm-none-eabi-objcopy
+TGT_SIZE   := arm-none-eabi-size
+TGT_VERSION ?= 0.1.0
+TGT_NODE_ID ?= 1
+TGT_SLOT   ?= A
+TGT_QEMU   := qemu-system-arm
+TGT_PY     := python3
+
+TGT_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=soft
+# Shared by the image, the bit-exactness harness and the bench image.
+TGT_CFLAGS := $(TGT_ARCH) $(CSTD) $(WARN) -O2 -g -ffunction-sections -fdata-sections \
+  -fno-common -fstack-usage
+TGT_INC    := -Ifirmware/core -Ifirmware/canopen -Ifirmware/app -I$(TGT_DIR)
+TGT_LDFLAGS := $(TGT_ARCH) --specs=nano.specs -nostartfiles -Wl,--gc-sections -L$(TGT_DIR)
+TGT_LDLIBS := -lc -lgcc
+
+TGT_HAVE_CORE := $(if $(strip $(CORE_SRCS)),1,0)
+TGT_HAVE_NODE := $(if $(and $(strip $(APP_SRCS)),$(wildcard firmware/app/node_api.h)),1,0)
+TGT_FW_SRCS := $(CORE_SRCS) $(if $(filter 1,$(TGT_HAVE_NODE)),$(CO_SRCS) $(APP_SRCS))
+
+TGT_DRV_SRCS := $(addprefix $(TGT_DIR)/,startup.c clock.c gpio.c usart.c systick.c pwm.c adc.c \
+  encoder.c can.c iwdg.c flash.c port_f405.c)
+TGT_APP_SRCS := $(TGT_DRV_SRCS) $(TGT_DIR)/main.c \
+  $(if $(filter 1,$(TGT_HAVE_CORE)),$(TGT_DIR)/control.c)
+TGT_SLOT_ADDR := $(if $(filter B,$(TGT_SLOT)),0x08080000,0x08020000)
+TGT_DEFS := -DTGT_VERSION='"$(TGT_VERSION)"' -DTGT_NODE_ID=$(TGT_NODE_ID) \
+  -DTGT_SLOT_ORIGIN=$(TGT_SLOT_ADDR)u -DTGT_HAVE_CORE=$(TGT_HAVE_CORE) -DTGT_HAVE_NODE=$(TGT_HAVE_NODE)
+
+TGT_ELF := $(TGT_BUILD)/stilldeck-f405.elf
+TGT_BOOT_ELF := $(TGT_BUILD)/stilldeck-boot.elf
+TGT_OBJDIR := $(TGT_BUILD)/obj
+TGT_APP_OBJS := $(patsubst %.c,$(TGT_OBJDIR)/%.o,$(TGT_APP_SRCS) $(TGT_FW_SRCS))
+
+# Flags files: objects rebuild when the defines change (node-ID, slot, which parts exist).
+TGT_FLAGS_STAMP := $(TGT_BUILD)/.flags-$(shell echo '$(TGT_CFLAGS) $(TGT_DEFS)' | md5sum | cut -c1-12)
+$(TGT_FLAGS_STAMP):
+	@mkdir -p $(@D) && rm -f $(TGT_BUILD)/.flags-* && touch $@
+
+$(TGT_OBJDIR)/%.o: %.c $(TGT_FLAGS_STAMP)
+	@mkdir -p $(@D)
+	$(TGT_CC) $(TGT_CFLAGS) $(TGT_DEFS) $(TGT_INC) -MMD -MP -c $< -o $@
+
+$(TGT_ELF): $(TGT_APP_OBJS) $(TGT_DIR)/slot_a.ld $(TGT_DIR)/slot_b.ld $(TGT_DIR)/f405_app_common.ld $(TGT_DIR)/f405_map.ld
+	$(TGT_CC) $(TGT_LDFLAGS) -T$(if $(filter B,$(TGT_SLOT)),slot_b.ld,slot_a.ld) \
+	  -Wl,-Map=$(TGT_BUILD)/stilldeck-f405.map $(TGT_APP_OBJS) $(TGT_LDLIBS) -o $@
+
+$(TGT_BOOT_ELF): $(TGT_OBJDIR)/$(TGT_DIR)/boot/boot.o $(TGT_DIR)/boot/boot.ld $(TGT_DIR)/f405_map.ld
+	$(TGT_CC) $(TGT_LDFLAGS) -T$(TGT_DIR)/boot/boot.ld $< -o $@
+
+$(TGT_BUILD)/%.bin: $(TGT_BUILD)/%.elf
+	$(TGT_OBJCOPY) -O binary $< $@
+$(TGT_BUILD)/%.hex: $(TGT_BUILD)/%.elf
+	$(TGT_OBJCOPY) -O ihex $< $@
+
+TGT_IMAGES := $(TGT_ELF) $(TGT_ELF:.elf=.bin) $(TGT_ELF:.elf=.hex) \
+  $(TGT_BOOT_ELF) $(TGT_BOOT_ELF:.elf=.bin) $(TGT_BOOT_ELF:.elf=.hex)
+
+.PHONY: target tgt-images flash test-qemu-boot test-qemu-bitexact bench-target-m4
+target: tgt-images
+	@$(TGT_SIZE) $(TGT_BOOT_ELF) $(TGT_ELF)
+tgt-images: $(TGT_IMAGES)
+BUILD_TARGETS += tgt-images
+
+# ---- flashing (docs/flashing.md; needs an ST-LINK and a board) ---------------
+TGT_FLASHER ?= openocd
+TGT_OPENOCD_CFG ?= -f interface/stlink.cfg -f target/stm32f4x.cfg
+flash: $(TGT_IMAGES)
+ifeq ($(TGT_FLASHER),st-flash)
+	st-flash write $(TGT_BOOT_ELF:.elf=.bin) 0x08000000
+	st-flash --reset write $(TGT_ELF:.elf=.bin) $(TGT_SLOT_ADDR)
+else
+	openocd $(TGT_OPENOCD_CFG) -c "program $(TGT_BOOT_ELF) verify" \
+	  -c "program $(TGT_ELF) verify reset exit"
+endif
+
+# ---- QEMU boot check -----------------------------------------------------------
+test-qemu-boot: $(TGT_IMAGES)
+	$(TGT_PY) tests/qemu/boot_test.py --qemu $(TGT_QEMU) --boot $(TGT_BOOT_ELF) --app $(TGT_ELF) \
+	  --version $(TGT_VERSION) --node-id $(TGT_NODE_ID)
+TEST_LATE_TARGETS += test-qemu-boot
+
+-include tests/qemu/qemu.mk
+-include $(shell find $(TGT_OBJDIR) -name '*.d' 2>/dev/null)

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""QEMU boot check of the STM32F405 image on -M netduinoplus2.
+
+Starts the boot stub (sector 0) with the application loaded into its slot,
+reads USART1 (QEMU's first -serial) for a bounded time and checks:
+  - the banner names the expected firmware version and node-ID,
+  - the SysTick-paced main loop stays alive: at least --min-alive status
+    lines, their time stamps and loop counts strictly increasing, about one
+    per second of guest time (loops ~= milliseconds),
+  - no fault handler ran (the guest would go silent).
+Exit status 0 = pass; the captured output is printed either way.
+"""
+import argparse
+import os
+import re
+import select
+import subprocess
+import sys
+import time
+
+BANNER = re.compile(r"StillDeck drive firmware v(\S+) \(stm32f405, slot ([AB])\) node-id (\d+)")
+ALIVE = re.compile(r"alive t=(\d+) loops=(\d+) isr=(\d+) can=(\S+)")
+
+
+def run(args):
+    cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+           "-serial", "stdio", "-kernel", args.boot, "-device", f"loader,file={args.app}"]
+    t0 = time.monotonic()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    out = b""
+    try:
+        while time.monotonic() - t0 < args.timeout:
+            r, _, _ = select.select([proc.stdout], [], [], 0.2)
+            if r:
+                chunk = os.read(proc.stdout.fileno(), 4096)
+                if not chunk:
+                    break
+                out += chunk
+                if len(ALIVE.findall(out.decode("latin-1"))) >= args.min_alive:
+                    break
+            elif proc.poll() is not None:
+                break
+    finally:
+        proc.kill()
+        proc.wait(timeout=5)
+    return out.decode("latin-1").replace("\r", ""), time.monotonic() - t0
+
+
+def check(text, args):
+    errors = []
+    m = BANNER.search(text)
+    if not m:
+        errors.append("no banner")
+    else:
+        if m.group(1) != args.version:
+            errors.append(f"banner version {m.group(1)!r}, expected {args.version!r}")
+        if int(m.group(3)) != args.node_id:
+            errors.append(f"banner node-id {m.group(3)}, expected {args.node_id}")
+    for needed in ("clock:", "pwm:", "can1:", "main loop:"):
+        if needed not in text:
+            errors.append(f"banner line {needed!r} missing")
+    alive = [tuple(int(x) for x in a[:3]) for a in ALIVE.findall(text)]
+    if len(alive) < args.min_alive:
+        errors.append(f"{len(alive)} alive lines, expected >= {args.min_alive}")
+    for (t0, l0, _), (t1, l1, _) in zip(alive, alive[1:]):
+        if not (t1 > t0 and l1 > l0):
+            errors.append(f"alive counters not increasing: t {t0}->{t1}, loops {l0}->{l1}")
+        if not 900 <= t1 - t0 <= 1100:
+            errors.append(f"status period {t1 - t0} ms, expected ~1000")
+        if not 900 <= l1 - l0 <= 1100:
+            errors.append(f"{l1 - l0} main-loop passes per second, expected ~1000 (1 kHz SysTick)")
+    return errors
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--qemu", default="qemu-system-arm")
+    ap.add_argument("--boot", required=True)
+    ap.add_argument("--app", required=True)
+    ap.add_argument("--version", required=True)
+    ap.add_argument("--node-id", type=int, required=True)
+    ap.add_argument("--min-alive", type=int, default=3)
+    ap.add_argument("--timeout", type=float, default=30.0)
+    args = ap.parse_args()
+    text, secs = run(args)
+    sys.stdout.write(text if text.endswith("\n") else text + "\n")
+    errors = check(text, args)
+    for e in errors:
+        print(f"test-qemu-boot: FAIL: {e}", file=sys.stderr)
+    if errors:
+        return 1
+    print(f"test-qemu-boot: PASS ({secs:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
