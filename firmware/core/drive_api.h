@@ -93,6 +93,9 @@ typedef struct sd_drive_config {
     int32_t  bp_ki_scale_q16;
     int32_t  bp_kd_scale_q16;
     uint32_t bp_seed;              /* deterministic weight initialisation */
+    /* appended (core): position-loop derivative filter time constant, us
+     * (PID and BP-PID; 0 = unfiltered). Default 20000. */
+    uint32_t pid_d_filter_us;
 } sd_drive_config_t;
 
 /* Inputs sampled for one current-loop period. */
@@ -159,5 +162,12 @@ uint32_t sd_drive_faults(const sd_drive_t *d);
 /* Clear latched faults whose cause is gone; returns the bits still latched. */
 uint32_t sd_drive_fault_reset(sd_drive_t *d);
 void     sd_drive_signals(const sd_drive_t *d, sd_signals_t *s);
+
+/* ---- appended (core) ---- */
+/* Freeze (0) or resume (1) the BP network's weight updates (BP-PID only). */
+void     sd_drive_set_bp_learning(sd_drive_t *d, bool on);
+/* The BP network's weights, for logging and tests: w2 5x4 then w3 3x5, Q8.24,
+ * row-major; n must be >= 35. Returns the count written. */
+uint32_t sd_drive_bp_weights(const sd_drive_t *d, int32_t *w_q24, uint32_t n);
 
 #endif

@@ -1,0 +1,152 @@
+#include "bppid.h"
+#include "pid.h"
+#include "fixmath.h"
+
+#define BP_RN_INV_Q24   167772      /* 1/R_N = 0.01 in Q24 */
+#define BP_IN_CLAMP_Q24 (4 * FM_Q24_ONE)
+#define BP_W_CLAMP_Q24  (64 * FM_Q24_ONE)
+
+uint32_t sd_xorshift32(uint32_t *state)
+{
+    uint32_t x = *state;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    *state = x;
+    return x;
+}
+
+static int32_t sgn32(int32_t x) { return (x > 0) - (x < 0); }
+
+void sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16, int32_t alpha_q16,
+                   uint32_t seed, uint32_t dt_us, uint32_t d_filter_us)
+{
+    for (int l = 0; l < SD_BP_NOUT; l++) b->scale_q16[l] = scale_q16[l];
+    b->eta_q24 = fm_sat32((int64_t)eta_q16 * 256);
+    b->alpha_q24 = fm_sat32((int64_t)alpha_q16 * 256);
+    b->t_q32 = (int64_t)(((uint64_t)dt_us << 32) / 1000000u);
+    b->fs_q8 = sd_rate_q8(dt_us);
+    b->beta_q16 = sd_dfilter_beta_q16(dt_us, d_filter_us);
+    b->seed = seed;
+    b->learn = 1;
+    sd_bppid_reset(b);
+}
+
+void sd_bppid_reset(sd_bppid_t *b)
+{
+    uint32_t st = b->seed ? b->seed : 0x9E3779B9u;   /* xorshift must not start at 0 */
+    for (int i = 0; i < SD_BP_NHID; i++)
+        for (int j = 0; j < SD_BP_NIN; j++) {
+            /* top 24 bits, centred: [-2^23, 2^23) = [-0.5, 0.5) in Q24 */
+            b->w2_q24[i][j] = (int32_t)(sd_xorshift32(&st) >> 8) - (1 << 23);
+            b->dw2_q24[i][j] = 0;
+        }
+    for (int l = 0; l < SD_BP_NOUT; l++)
+        for (int i = 0; i < SD_BP_NHID; i++) {
+            b->w3_q24[l][i] = ((int32_t)(sd_xorshift32(&st) >> 8) - (1 << 23)) >> 2;
+            b->dw3_q24[l][i] = 0;
+        }
+    for (int i = 0; i < SD_BP_NHID; i++) b->o2_q24[i] = 0;
+    for (int l = 0; l < SD_BP_NOUT; l++) {
+        b->g_q16[l] = FM_Q16_ONE / 2;
+        b->k_q16[l] = fm_mul_q16(b->scale_q16[l], b->g_q16[l]);
+    }
+    sd_bppid_restart(b, 0);
+}
+
+void sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16)
+{
+    b->e1_q16 = 0;
+    b->d_q16 = 0;
+    b->d1_q16 = 0;
+    b->y1_q16 = 0;
+    b->u_q16 = u0_q16;
+    b->primed = 0;
+}
+
+static int32_t in_q24(int32_t v_q16, int32_t k_q24)
+{
+    /* v (Q16) * k (Q24) >> 16 -> Q24 */
+    int32_t x = fm_sat32(((int64_t)v_q16 * k_q24) >> 16);
+    return fm_clamp32(x, -BP_IN_CLAMP_Q24, BP_IN_CLAMP_Q24);
+}
+
+int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max_q16)
+{
+    int32_t umax = fm_clamp32(u_max_q16, 0, (int32_t)1 << 30);
+    int32_t e = fm_clamp32(fm_sub_sat(r_q16, y_q16), -((int32_t)1 << 30), (int32_t)1 << 30);
+    if (!b->primed) { b->e1_q16 = e; b->y1_q16 = y_q16; b->primed = 1; }
+
+    /* forward pass (eqs. 26-35) */
+    int32_t o1[SD_BP_NIN];
+    o1[0] = in_q24(r_q16, BP_RN_INV_Q24);
+    o1[1] = in_q24(y_q16, BP_RN_INV_Q24);
+    o1[2] = in_q24(e, 256 * 65536);          /* E_N = 1 rad: Q16 -> Q24 */
+    o1[3] = FM_Q24_ONE;
+    int32_t net2[SD_BP_NHID];
+    for (int i = 0; i < SD_BP_NHID; i++) {
+        int64_t acc = 0;
+        for (int j = 0; j < SD_BP_NIN; j++) acc += (int64_t)b->w2_q24[i][j] * o1[j];
+        net2[i] = fm_rshift_round64(acc, 24);
+        b->o2_q24[i] = fm_tanh_q16(net2[i] >> 8) * 256;
+    }
+    int32_t gp[SD_BP_NOUT];                  /* g'(net3) = g (1 - g), Q24 */
+    for (int l = 0; l < SD_BP_NOUT; l++) {
+        int64_t acc = 0;
+        for (int i = 0; i < SD_BP_NHID; i++) acc += (int64_t)b->w3_q24[l][i] * b->o2_q24[i];
+        int32_t net3 = fm_rshift_round64(acc, 24);
+        int32_t g = fm_g_q16(net3 >> 8);
+        b->g_q16[l] = g;
+        b->k_q16[l] = fm_mul_q16(b->scale_q16[l], g);
+        gp[l] = (int32_t)(((int64_t)g * (FM_Q16_ONE - g)) >> 8);
+    }
+
+    /* incremental PID */
+    int32_t de = fm_sub_sat(e, b->e1_q16);
+    b->d1_q16 = b->d_q16;
+    b->d_q16 = sd_dfilter_step(b->d_q16, de, b->fs_q8, b->beta_q16);
+    int32_t dd = fm_sub_sat(b->d_q16, b->d1_q16);
+    int32_t et = fm_sat32(((int64_t)e * b->t_q32) >> 32);            /* T e, rad s Q16 */
+    int64_t du = (((int64_t)b->k_q16[0] * de) >> 16)
+               + (((int64_t)b->k_q16[1] * et) >> 16)
+               + (((int64_t)b->k_q16[2] * dd) >> 16);
+    int32_t u = (int32_t)fm_clamp64((int64_t)b->u_q16 + du, -umax, umax);
+
+    /* learning (eqs. 36-43) */
+    if (b->learn) {
+        int32_t s = sgn32(fm_sub_sat(y_q16, b->y1_q16)) * sgn32(fm_sub_sat(u, b->u_q16));
+        int32_t dudk[SD_BP_NOUT] = { de, et, dd };                      /* Q16 */
+        int32_t d3[SD_BP_NOUT];
+        for (int l = 0; l < SD_BP_NOUT; l++) {
+            /* e * du/dK (Q16 * Q16 -> Q24 via >> 8), times scale (Q16), times g' (Q24) */
+            int32_t t = fm_sat32(((int64_t)e * dudk[l]) >> 8);
+            t = fm_sat32(((int64_t)t * b->scale_q16[l]) >> 16);
+            t = fm_mul_q24(t, gp[l]);
+            d3[l] = s * t;
+        }
+        for (int i = 0; i < SD_BP_NHID; i++) {
+            int64_t acc = 0;
+            for (int l = 0; l < SD_BP_NOUT; l++) acc += (int64_t)d3[l] * b->w3_q24[l][i];
+            int32_t fprime = FM_Q24_ONE - fm_mul_q24(b->o2_q24[i], b->o2_q24[i]);
+            int32_t d2 = fm_mul_q24(fm_rshift_round64(acc, 24), fprime);
+            for (int j = 0; j < SD_BP_NIN; j++) {
+                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw2_q24[i][j]),
+                                        fm_mul_q24(b->eta_q24, fm_mul_q24(d2, o1[j])));
+                b->dw2_q24[i][j] = dw;
+                b->w2_q24[i][j] = fm_clamp32(fm_add_sat(b->w2_q24[i][j], dw), -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
+            }
+        }
+        for (int l = 0; l < SD_BP_NOUT; l++)
+            for (int i = 0; i < SD_BP_NHID; i++) {
+                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw3_q24[l][i]),
+                                        fm_mul_q24(b->eta_q24, fm_mul_q24(d3[l], b->o2_q24[i])));
+                b->dw3_q24[l][i] = dw;
+                b->w3_q24[l][i] = fm_clamp32(fm_add_sat(b->w3_q24[l][i], dw), -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
+            }
+    }
+
+    b->e1_q16 = e;
+    b->y1_q16 = y_q16;
+    b->u_q16 = u;
+    return u;
+}

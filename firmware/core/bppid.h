@@ -1,0 +1,63 @@
+/* BP-PID (paper eqs. 26-43): a 3-5-3 back-propagation network tunes Kp, Ki, Kd
+ * of an incremental PID online.
+ *
+ * Inputs O1 = [r/R_N, y/R_N, e/E_N, 1] (r, y, e motor angle in rad; R_N = 100 rad,
+ * E_N = 1 rad; each clamped to +-4; the constant 1 is the bias). Hidden layer:
+ * 5 tanh neurons. Output layer: 3 neurons with g(x) = (1 + tanh x)/2, scaled:
+ * Kp = g(net_1) * kp_scale, Ki = g(net_2) * ki_scale, Kd = g(net_3) * kd_scale.
+ * With scale = 2 x the PID gains and small initial output weights, the initial
+ * gains sit near the PID's (g ~ 0.5).
+ *
+ * Incremental PID at period T with the filtered derivative d of pid.h:
+ *   u_k = clamp(u_{k-1} + Kp (e_k - e_{k-1}) + Ki T e_k + Kd (d_k - d_{k-1}), +-u_max)
+ * Learning (after u_k), E = e^2/2, sgn = sgn(y_k - y_{k-1}) * sgn(u_k - u_{k-1}):
+ *   du/dK = [e_k - e_{k-1}, T e_k, d_k - d_{k-1}]
+ *   delta3_l = e_k * sgn * du/dK_l * scale_l * g'(net3_l),   g' = g (1 - g)
+ *   dw3_li   = alpha dw3_li + eta delta3_l O2_i
+ *   delta2_i = (1 - O2_i^2) sum_l delta3_l w3_li           (old w3)
+ *   dw2_ij   = alpha dw2_ij + eta delta2_i O1_j
+ * Network arithmetic in Q8.24 (weights clamped to +-64). Weights from a
+ * xorshift32 generator seeded with bp_seed: w2 uniform in [-0.5, 0.5),
+ * w3 uniform in [-0.125, 0.125). */
+#ifndef SD_BPPID_H
+#define SD_BPPID_H
+
+#include <stdint.h>
+
+#define SD_BP_NIN  4   /* r, y, e, bias */
+#define SD_BP_NHID 5
+#define SD_BP_NOUT 3
+
+typedef struct sd_bppid {
+    int32_t w2_q24[SD_BP_NHID][SD_BP_NIN];
+    int32_t dw2_q24[SD_BP_NHID][SD_BP_NIN];
+    int32_t w3_q24[SD_BP_NOUT][SD_BP_NHID];
+    int32_t dw3_q24[SD_BP_NOUT][SD_BP_NHID];
+    int32_t o2_q24[SD_BP_NHID];          /* last hidden outputs */
+    int32_t g_q16[SD_BP_NOUT];           /* last output-layer g() values */
+    int32_t k_q16[SD_BP_NOUT];           /* live Kp, Ki, Kd (Q16.16) */
+    int32_t scale_q16[SD_BP_NOUT];
+    int32_t eta_q24, alpha_q24;
+    int64_t t_q32;                       /* T in s, Q32 */
+    int32_t fs_q8, beta_q16;             /* derivative filter (pid.h) */
+    int32_t e1_q16, d_q16, d1_q16;
+    int32_t y1_q16;
+    int32_t u_q16;                       /* u_{k-1} */
+    uint32_t seed;
+    uint8_t primed;
+    uint8_t learn;                       /* 1 = update weights (default) */
+} sd_bppid_t;
+
+void    sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16, int32_t alpha_q16,
+                      uint32_t seed, uint32_t dt_us, uint32_t d_filter_us);
+/* Weights back to their seeded initial values, state cleared. */
+void    sd_bppid_reset(sd_bppid_t *b);
+/* Clears the PID state (u, e history) but keeps the learned weights. */
+void    sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16);
+/* One step: r, y in rad Q16; returns the speed reference in rad/s Q16. */
+int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max_q16);
+
+/* Deterministic generator used for the initial weights (exposed for the reference). */
+uint32_t sd_xorshift32(uint32_t *state);
+
+#endif

@@ -1,0 +1,40 @@
+# Control core (firmware/core): portable C99, fixed point, no heap, no globals.
+CORE_DIR  := firmware/core
+CORE_SRCS := $(CORE_DIR)/fixmath.c $(CORE_DIR)/fixmath_tab.c $(CORE_DIR)/pi.c $(CORE_DIR)/foc.c \
+             $(CORE_DIR)/speed.c $(CORE_DIR)/pid.c $(CORE_DIR)/bppid.c $(CORE_DIR)/encoder.c \
+             $(CORE_DIR)/traj.c $(CORE_DIR)/protect.c $(CORE_DIR)/drive.c
+CORE_HDRS := $(wildcard $(CORE_DIR)/*.h)
+
+# ---- Unity tests, host, -Wall -Wextra -Werror + ASan/UBSan --------------------
+CORE_TEST_DIR   := tests/unit/core
+CORE_TEST_SRCS  := $(sort $(wildcard $(CORE_TEST_DIR)/test_*.c))
+CORE_TEST_BINS  := $(patsubst $(CORE_TEST_DIR)/%.c,$(BUILD)/test/core/%,$(CORE_TEST_SRCS))
+CORE_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 -I$(CORE_DIR) -I$(UNITY_DIR) -I$(CORE_TEST_DIR)
+
+$(BUILD)/test/core/%: $(CORE_TEST_DIR)/%.c $(CORE_SRCS) $(CORE_HDRS) $(wildcard $(CORE_TEST_DIR)/*.h) $(UNITY_DIR)/unity.c
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CORE_TEST_CFLAGS) -o $@ $< $(CORE_SRCS) $(UNITY_DIR)/unity.c -lm
+
+.PHONY: test-unit-core test-core-softfloat
+test-unit-core: $(CORE_TEST_BINS)
+	@set -e; for t in $(CORE_TEST_BINS); do echo "== $$t"; $$t; done
+
+# ---- no floating point on the target: soft-float Cortex-M4 library ------------
+CORE_ARM_CC     ?= arm-none-eabi-gcc
+CORE_ARM_NM     ?= arm-none-eabi-nm
+CORE_ARM_AR     ?= arm-none-eabi-ar
+CORE_SOFT_DIR   := $(BUILD)/target/softfloat
+CORE_SOFT_SRCS   = $(CORE_SRCS) $(CO_SRCS) $(APP_SRCS)
+CORE_SOFT_FLAGS := $(CSTD) $(WARN) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft -Os -ffunction-sections \
+                   -Ifirmware/core -Ifirmware/canopen -Ifirmware/app
+test-core-softfloat: $(STAMP_APT)
+	@rm -rf $(CORE_SOFT_DIR) && mkdir -p $(CORE_SOFT_DIR)
+	@set -e; for s in $(CORE_SOFT_SRCS); do \
+	  $(CORE_ARM_CC) $(CORE_SOFT_FLAGS) -c $$s -o $(CORE_SOFT_DIR)/$$(echo $$s | tr / _).o; done
+	@$(CORE_ARM_AR) rcs $(CORE_SOFT_DIR)/libstilldeck_core.a $(CORE_SOFT_DIR)/*.o
+	@bad=$$($(CORE_ARM_NM) -u $(CORE_SOFT_DIR)/libstilldeck_core.a | \
+	  grep -E '__aeabi_[fd]|__aeabi_(i|ui|l|ul)2[fd]|__aeabi_c[fd]|__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord|pow|powi)[sdtx]f[23]?$$|__(fix|fixuns|float|floatun)[sdt]?[is]?[sdt]?f|__(extend|trunc)[sd]f[sd]f' || true); \
+	if [ -n "$$bad" ]; then echo "test-core-softfloat: floating-point helpers referenced:"; echo "$$bad"; exit 1; fi; \
+	echo "test-core-softfloat: $$(ls $(CORE_SOFT_DIR)/*.o | wc -l) objects, no float helper referenced"
+
+TEST_C_TARGETS += test-unit-core test-core-softfloat

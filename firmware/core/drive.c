@@ -1,0 +1,404 @@
+/* One leg drive: ties the encoder, FOC current loop, speed loop, position
+ * loop (PID or BP-PID), reference generator and protections together and
+ * schedules them: FOC every tick, speed every speed_div ticks, position every
+ * pos_div ticks (position first, then speed, then current, so each loop uses
+ * the freshest reference). Divisions only in configuration and setpoint code. */
+#include "drive.h"
+#include "fixmath.h"
+
+#define TWO_PI_Q32 26986075409LL     /* 2 pi * 2^32 */
+
+size_t sd_drive_size(void)
+{
+    return sizeof(struct sd_drive);
+}
+
+void sd_drive_default_config(sd_drive_config_t *c)
+{
+    /* zero everything first so appended fields never hold garbage */
+    uint8_t *p = (uint8_t *)c;
+    for (size_t i = 0; i < sizeof *c; i++) p[i] = 0;
+    c->current_loop_hz = 20000;
+    c->speed_div = 4;                  /* 5 kHz */
+    c->pos_div = 20;                   /* 1 kHz */
+    c->pole_pairs = 5;
+    c->encoder_cpr = 16384;
+    c->elec_offset_counts = 0;
+    c->i_fullscale_ma = 20000;         /* +-20 A over +-2048 counts: 9.8 mA/count */
+    c->vbus_fullscale_mv = 450000;     /* 310 V reads 2822 counts */
+    c->screw_lead_um = 10000;
+    c->reduction_x1000 = 1500;
+    c->i_limit_ma = 15000;
+    c->iq_max_ma = 10000;              /* 13.7 N m, 12.9 kN of leg force */
+    c->speed_limit_mrad_s = 180000;    /* back-EMF at 310 V allows ~188 rad/s */
+    c->speed_max_mrad_s = 150000;      /* 159 mm/s of stroke */
+    c->stroke_min_um = -100000;
+    c->stroke_max_um = 100000;
+    c->following_window_um = 20000;
+    c->following_time_us = 100000;
+    c->vbus_min_mv = 200000;
+    c->vbus_max_mv = 400000;
+    /* current PI: pole-zero cancellation at 1 kHz: kp = L wc, ki = R wc */
+    c->cur_kp_q16 = 3603030;           /* 54.98 V/A */
+    c->cur_ki_q16 = 749430195;         /* 11435 V/(A s) */
+    /* speed PI on the motor inertia at 100 Hz: kp = J ws / Kt, ki = kp ws / 4 */
+    c->spd_kp_q16 = 4688;              /* 0.0715 A/(rad/s) */
+    c->spd_ki_q16 = 736384;            /* 11.24 A/rad */
+    c->posctrl = SD_POSCTRL_PID;
+    c->pid_kp_q16 = 14745600;          /* 225 (rad/s)/rad */
+    c->pid_ki_q16 = 2457600;           /* 37.5 (rad/s)/(rad s) */
+    c->pid_kd_q16 = 491520;            /* 7.5 (rad/s)/(rad/s) */
+    c->bp_eta_q16 = 6554;              /* 0.1 */
+    c->bp_alpha_q16 = 19661;           /* 0.3 */
+    c->bp_kp_scale_q16 = 29491200;     /* 450: g = 0.5 gives the PID's 225 */
+    c->bp_ki_scale_q16 = 4915200;      /* 75 */
+    c->bp_kd_scale_q16 = 983040;       /* 15 */
+    c->bp_seed = 1;
+    c->pid_d_filter_us = 20000;        /* >= Kd_max * T keeps the discrete D loop stable */
+}
+
+sd_err_t sd_drive_validate(const sd_drive_config_t *c)
+{
+    if (c == 0) return SD_ERR_PARAM;
+    if (c->current_loop_hz < 1000 || c->current_loop_hz > 100000) return SD_ERR_PARAM;
+    if (c->speed_div < 1 || c->speed_div > 1000 || c->pos_div < 1) return SD_ERR_PARAM;
+    /* position period at most 65 ms (keeps the PID integrator arithmetic in range) */
+    if ((uint64_t)c->pos_div * 1000000u > (uint64_t)65000 * c->current_loop_hz) return SD_ERR_PARAM;
+    if (c->pole_pairs < 1 || c->pole_pairs > 64) return SD_ERR_PARAM;
+    if (c->encoder_cpr < 4u * c->pole_pairs || c->encoder_cpr > (1u << 24)) return SD_ERR_PARAM;
+    if (c->i_fullscale_ma < 1 || c->i_fullscale_ma > 1000000) return SD_ERR_PARAM;
+    if (c->vbus_fullscale_mv < 1 || c->vbus_fullscale_mv > 2000000) return SD_ERR_PARAM;
+    if (c->screw_lead_um < 1 || c->screw_lead_um > 100000) return SD_ERR_PARAM;
+    if (c->reduction_x1000 < 1 || c->reduction_x1000 > 100000) return SD_ERR_PARAM;
+    if (c->i_limit_ma < 1 || c->iq_max_ma < 1 || c->iq_max_ma > (1u << 29)) return SD_ERR_PARAM;
+    if (c->speed_limit_mrad_s < 1 || c->speed_max_mrad_s < 1 || c->speed_max_mrad_s > (1u << 29)) return SD_ERR_PARAM;
+    if (c->stroke_min_um >= c->stroke_max_um) return SD_ERR_PARAM;
+    if (c->vbus_min_mv >= c->vbus_max_mv) return SD_ERR_PARAM;
+    if (c->cur_kp_q16 < 0 || c->cur_ki_q16 < 0 || c->spd_kp_q16 < 0 || c->spd_ki_q16 < 0) return SD_ERR_PARAM;
+    if (c->posctrl > SD_POSCTRL_BPPID) return SD_ERR_PARAM;
+    if (c->pid_kp_q16 < 0 || c->pid_ki_q16 < 0 || c->pid_kd_q16 < 0) return SD_ERR_PARAM;
+    if (c->bp_eta_q16 < 0 || c->bp_eta_q16 > 65536 || c->bp_alpha_q16 < 0 || c->bp_alpha_q16 > 65536) return SD_ERR_PARAM;
+    if (c->bp_kp_scale_q16 < 0 || c->bp_ki_scale_q16 < 0 || c->bp_kd_scale_q16 < 0) return SD_ERR_PARAM;
+    if (c->pid_d_filter_us > 10000000u) return SD_ERR_PARAM;
+    return SD_OK;
+}
+
+static void apply_config(sd_drive_t *d, const sd_drive_config_t *c)
+{
+    d->cfg = *c;
+    d->dt_us = (1000000u + c->current_loop_hz / 2) / c->current_loop_hz;
+    d->speed_dt_us = (uint32_t)(((uint64_t)c->speed_div * 1000000u + c->current_loop_hz / 2) / c->current_loop_hz);
+    d->pos_dt_us = (uint32_t)(((uint64_t)c->pos_div * 1000000u + c->current_loop_hz / 2) / c->current_loop_hz);
+    d->ma_per_count_q16 = (int32_t)(((uint64_t)c->i_fullscale_ma * 65536u) / 2048u);
+    d->rad_per_count_q32 = TWO_PI_Q32 / (int64_t)c->encoder_cpr;
+    d->rad_per_um_q32 = TWO_PI_Q32 * (int64_t)c->reduction_x1000 / ((int64_t)1000 * c->screw_lead_um);
+    d->um_per_count_q24 = (((int64_t)c->screw_lead_um * 1000) << 24) / ((int64_t)c->encoder_cpr * c->reduction_x1000);
+    d->mrad_s_per_count_q16 = (int32_t)((TWO_PI_Q32 * 1000 / (int64_t)c->encoder_cpr) * (int64_t)c->current_loop_hz
+                                        / (int64_t)c->speed_div >> 16);
+    d->um_s_per_mrad_s_q16 = (int32_t)((((int64_t)c->screw_lead_um << 32) / c->reduction_x1000) * 65536 / TWO_PI_Q32);
+    d->mrad_s_per_um_s_q16 = (int32_t)((d->rad_per_um_q32 * 1000) >> 16);
+
+    sd_enc_init(&d->enc, c->encoder_cpr, c->pole_pairs, c->elec_offset_counts);
+    sd_foc_init(&d->foc, c->cur_kp_q16, c->cur_ki_q16, d->dt_us);
+    sd_speed_init(&d->spd, c->spd_kp_q16, c->spd_ki_q16, d->speed_dt_us);
+    sd_pid_init(&d->pid, c->pid_kp_q16, c->pid_ki_q16, c->pid_kd_q16, d->pos_dt_us, c->pid_d_filter_us);
+    int32_t sc[3] = { c->bp_kp_scale_q16, c->bp_ki_scale_q16, c->bp_kd_scale_q16 };
+    sd_bppid_init(&d->bp, sc, c->bp_eta_q16, c->bp_alpha_q16, c->bp_seed, d->pos_dt_us, c->pid_d_filter_us);
+    sd_traj_init(&d->traj, d->pos_dt_us);
+    sd_prot_init(&d->prot);
+    d->posctrl = c->posctrl;
+}
+
+sd_err_t sd_drive_init(sd_drive_t *d, const sd_drive_config_t *cfg)
+{
+    if (d == 0) return SD_ERR_PARAM;
+    uint8_t *p = (uint8_t *)d;
+    for (size_t i = 0; i < sizeof *d; i++) p[i] = 0;
+    if (sd_drive_validate(cfg) != SD_OK) return SD_ERR_PARAM;
+    apply_config(d, cfg);
+    d->mode = SD_MODE_POSITION;
+    d->initialised = 1;
+    return SD_OK;
+}
+
+sd_err_t sd_drive_configure(sd_drive_t *d, const sd_drive_config_t *cfg)
+{
+    if (d == 0 || !d->initialised) return SD_ERR_STATE;
+    if (d->enabled) return SD_ERR_STATE;
+    if (sd_drive_validate(cfg) != SD_OK) return SD_ERR_PARAM;
+    /* keep the encoder history so the position stays continuous */
+    sd_enc_t enc = d->enc;
+    apply_config(d, cfg);
+    if (enc.valid && enc.cpr == cfg->encoder_cpr) {
+        sd_enc_init(&d->enc, cfg->encoder_cpr, cfg->pole_pairs, cfg->elec_offset_counts);
+        sd_enc_update(&d->enc, enc.raw_prev);
+    }
+    d->speed_cnt = d->pos_cnt = 0;
+    d->pos_at_speed_tick = d->enc.pos_counts;
+    return SD_OK;
+}
+
+void sd_drive_get_config(const sd_drive_t *d, sd_drive_config_t *cfg)
+{
+    *cfg = d->cfg;
+}
+
+static int32_t counts_to_um(const sd_drive_t *d, int32_t counts)
+{
+    return fm_sat32(((int64_t)counts * d->um_per_count_q24 + (1 << 23)) >> 24);
+}
+
+static int32_t counts_to_rad_q16(const sd_drive_t *d, int32_t counts)
+{
+    return fm_sat32(((int64_t)counts * d->rad_per_count_q32) >> 16);
+}
+
+static int32_t um_q16_to_rad_q16(const sd_drive_t *d, int64_t um_q16)
+{
+    /* |um_q16| < 2^47 and rad_per_um_q32 < 2^26 for valid configs: no overflow */
+    return fm_sat32((um_q16 >> 8) * d->rad_per_um_q32 >> 24);
+}
+
+static int32_t um_s_to_mrad_s(const sd_drive_t *d, int32_t v_um_s)
+{
+    return fm_sat32(((int64_t)v_um_s * d->mrad_s_per_um_s_q16) >> 16);
+}
+
+static void latch(sd_drive_t *d, uint32_t bits)
+{
+    if (bits == 0) return;
+    d->faults |= bits;
+    d->enabled = 0;                  /* any fault removes the power stage */
+}
+
+static void reset_loops(sd_drive_t *d)
+{
+    sd_foc_reset(&d->foc);
+    sd_speed_reset(&d->spd);
+    sd_pid_reset(&d->pid);
+    sd_bppid_restart(&d->bp, 0);
+    sd_prot_init(&d->prot);
+    d->speed_ref_mrad_s = 0;
+    d->iq_ref_ma = 0;
+}
+
+static void position_tick(sd_drive_t *d)
+{
+    const sd_drive_config_t *c = &d->cfg;
+    d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
+    if (!d->enabled) {
+        sd_traj_hold(&d->traj, d->pos_act_um);
+        d->pos_ref_um = d->pos_act_um;
+        return;
+    }
+    latch(d, sd_prot_stroke(d->pos_act_um, c->stroke_min_um, c->stroke_max_um));
+    if (d->mode == SD_MODE_VELOCITY && !d->traj.qs_active) {
+        /* reference follows the actual position so a switch to CSP is bumpless */
+        int32_t v = sd_traj_vel_um_s(&d->traj, 1);
+        d->traj.ref_um_q16 = (int64_t)d->pos_act_um * 65536;
+        d->pos_ref_um = d->pos_act_um;
+        d->speed_ref_mrad_s = fm_clamp32(um_s_to_mrad_s(d, v), -(int32_t)c->speed_max_mrad_s,
+                                         (int32_t)c->speed_max_mrad_s);
+        return;
+    }
+    sd_traj_step(&d->traj);
+    d->pos_ref_um = sd_traj_ref_um(&d->traj);
+    int32_t r = um_q16_to_rad_q16(d, d->traj.ref_um_q16);
+    int32_t y = counts_to_rad_q16(d, d->enc.pos_counts);
+    /* output clamp in rad/s Q16: speed_max mrad/s * 65536 / 1000 */
+    int32_t umax_q16 = fm_sat32(((int64_t)c->speed_max_mrad_s * 4294967) >> 16);
+    int32_t u_q16 = (d->posctrl == SD_POSCTRL_BPPID) ? sd_bppid_step(&d->bp, r, y, umax_q16)
+                                                     : sd_pid_step(&d->pid, fm_sub_sat(r, y), umax_q16);
+    int32_t u_mrad_s = fm_sat32(((int64_t)u_q16 * 1000 + 32768) >> 16);
+    int32_t ff = um_s_to_mrad_s(d, sd_traj_vel_um_s(&d->traj, d->mode == SD_MODE_VELOCITY));
+    d->speed_ref_mrad_s = fm_clamp32(fm_add_sat(u_mrad_s, ff), -(int32_t)c->speed_max_mrad_s,
+                                     (int32_t)c->speed_max_mrad_s);
+    latch(d, sd_prot_following(&d->prot, d->pos_ref_um, d->pos_act_um, c->following_window_um,
+                               c->following_time_us, d->pos_dt_us));
+}
+
+static void speed_tick(sd_drive_t *d)
+{
+    int32_t dc = (int32_t)((uint32_t)d->enc.pos_counts - (uint32_t)d->pos_at_speed_tick);
+    d->pos_at_speed_tick = d->enc.pos_counts;
+    d->speed_act_mrad_s = fm_sat32(((int64_t)dc * d->mrad_s_per_count_q16) >> 16);
+    if (!d->enabled) return;
+    latch(d, sd_prot_speed(d->speed_act_mrad_s, d->cfg.speed_limit_mrad_s));
+    if (!d->enabled) return;
+    d->iq_ref_ma = sd_speed_step(&d->spd, d->speed_ref_mrad_s, d->speed_act_mrad_s, (int32_t)d->cfg.iq_max_ma);
+}
+
+void sd_drive_tick(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out)
+{
+    const sd_drive_config_t *c = &d->cfg;
+    d->tick_count++;
+    sd_enc_update(&d->enc, in->enc_count);
+    d->ia_ma = fm_sat32(((int64_t)((int32_t)in->adc_ia - 2048) * d->ma_per_count_q16) >> 16);
+    d->ib_ma = fm_sat32(((int64_t)((int32_t)in->adc_ib - 2048) * d->ma_per_count_q16) >> 16);
+    d->ic_ma = -d->ia_ma - d->ib_ma;
+    d->vbus_mv = (int32_t)(((uint64_t)in->adc_vbus * c->vbus_fullscale_mv) >> 12);
+    d->inv_vbus_q40 = fm_recip_q40(d->vbus_mv > 1000 ? (uint32_t)d->vbus_mv : 1000u);
+
+    if (d->enabled) {
+        latch(d, sd_prot_current(d->ia_ma, d->ib_ma, d->ic_ma, c->i_limit_ma));
+        latch(d, sd_prot_vbus(d->vbus_mv, c->vbus_min_mv, c->vbus_max_mv));
+    }
+    if (!d->initialised) { d->enabled = 0; }
+
+    if (++d->pos_cnt >= c->pos_div) { d->pos_cnt = 0; position_tick(d); }
+    if (++d->speed_cnt >= c->speed_div) { d->speed_cnt = 0; speed_tick(d); }
+
+    if (d->enabled) {
+        sd_foc_step(&d->foc, d->ia_ma, d->ib_ma, d->enc.theta_e, d->vbus_mv, d->inv_vbus_q40, 0, d->iq_ref_ma);
+        for (int k = 0; k < 3; k++) out->duty_q15[k] = d->foc.duty_q15[k];
+        out->pwm_enable = 1;
+    } else {
+        /* measurements still shown while off */
+        sd_clarke(d->ia_ma, d->ib_ma, &d->foc.ialpha_ma, &d->foc.ibeta_ma);
+        sd_park(d->foc.ialpha_ma, d->foc.ibeta_ma, d->enc.theta_e, &d->foc.id_ma, &d->foc.iq_ma);
+        d->foc.vd_mv = d->foc.vq_mv = 0;
+        for (int k = 0; k < 3; k++) { out->duty_q15[k] = 0; d->foc.duty_q15[k] = 0; }
+        out->pwm_enable = 0;
+    }
+}
+
+sd_err_t sd_drive_enable(sd_drive_t *d, bool on)
+{
+    if (d == 0 || !d->initialised) return SD_ERR_STATE;
+    if (!on) {
+        d->enabled = 0;
+        d->traj.qs_active = 0;
+        return SD_OK;
+    }
+    if (d->faults) return SD_ERR_STATE;
+    if (d->enabled) return SD_OK;
+    reset_loops(d);
+    d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
+    sd_traj_hold(&d->traj, d->pos_act_um);
+    d->pos_ref_um = d->pos_act_um;
+    d->enabled = 1;
+    return SD_OK;
+}
+
+void sd_drive_quick_stop(sd_drive_t *d, uint32_t decel_um_s2)
+{
+    if (d == 0 || !d->initialised) return;
+    sd_traj_quick_stop(&d->traj, decel_um_s2, d->mode == SD_MODE_VELOCITY);
+}
+
+sd_err_t sd_drive_set_mode(sd_drive_t *d, sd_mode_t mode)
+{
+    if (d == 0 || !d->initialised) return SD_ERR_STATE;
+    if (mode != SD_MODE_POSITION && mode != SD_MODE_VELOCITY) return SD_ERR_PARAM;
+    if ((uint8_t)mode != d->mode) {
+        d->mode = (uint8_t)mode;
+        d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
+        sd_traj_hold(&d->traj, d->pos_act_um);
+        sd_pid_reset(&d->pid);
+        sd_bppid_restart(&d->bp, 0);
+    } else {
+        d->traj.qs_active = 0;
+    }
+    return SD_OK;
+}
+
+sd_err_t sd_drive_set_position_um(sd_drive_t *d, int32_t target_um, int32_t vel_ff_um_s, uint32_t interp_us)
+{
+    if (d == 0 || !d->initialised) return SD_ERR_STATE;
+    if (target_um < d->cfg.stroke_min_um || target_um > d->cfg.stroke_max_um) return SD_ERR_RANGE;
+    sd_traj_set_position(&d->traj, target_um, vel_ff_um_s, interp_us);
+    return SD_OK;
+}
+
+sd_err_t sd_drive_set_velocity_um_s(sd_drive_t *d, int32_t vel_um_s)
+{
+    if (d == 0 || !d->initialised) return SD_ERR_STATE;
+    sd_traj_set_velocity(&d->traj, vel_um_s);
+    return SD_OK;
+}
+
+sd_err_t sd_drive_set_posctrl(sd_drive_t *d, sd_posctrl_t ctrl)
+{
+    if (d == 0 || !d->initialised) return SD_ERR_STATE;
+    if (ctrl != SD_POSCTRL_PID && ctrl != SD_POSCTRL_BPPID) return SD_ERR_PARAM;
+    if ((uint8_t)ctrl == d->posctrl) return SD_OK;
+    /* bumpless: the new controller starts from the present speed command */
+    int32_t u = (d->posctrl == SD_POSCTRL_BPPID) ? d->bp.u_q16 : d->pid.u_q16;
+    if (ctrl == SD_POSCTRL_BPPID) {
+        sd_bppid_restart(&d->bp, u);
+    } else {
+        sd_pid_reset(&d->pid);
+        d->pid.integ_q32 = (int64_t)u * 65536;
+    }
+    d->posctrl = (uint8_t)ctrl;
+    d->cfg.posctrl = (uint8_t)ctrl;
+    return SD_OK;
+}
+
+uint32_t sd_drive_faults(const sd_drive_t *d)
+{
+    return d->faults;
+}
+
+uint32_t sd_drive_fault_reset(sd_drive_t *d)
+{
+    const sd_drive_config_t *c = &d->cfg;
+    uint32_t still = 0;
+    still |= sd_prot_current(d->ia_ma, d->ib_ma, d->ic_ma, c->i_limit_ma);
+    still |= sd_prot_speed(d->speed_act_mrad_s, c->speed_limit_mrad_s);
+    still |= sd_prot_stroke(counts_to_um(d, d->enc.pos_counts), c->stroke_min_um, c->stroke_max_um);
+    still |= sd_prot_vbus(d->vbus_mv, c->vbus_min_mv, c->vbus_max_mv);
+    still |= (sd_drive_validate(c) == SD_OK) ? 0 : SD_FAULT_CONFIG;
+    /* the following error goes with the reference, which enable resets */
+    d->faults &= still;
+    sd_prot_init(&d->prot);
+    return d->faults;
+}
+
+void sd_drive_signals(const sd_drive_t *d, sd_signals_t *s)
+{
+    s->pos_ref_um = d->pos_ref_um;
+    s->pos_act_um = d->pos_act_um;
+    s->vel_act_um_s = fm_sat32(((int64_t)d->speed_act_mrad_s * d->um_s_per_mrad_s_q16) >> 16);
+    s->speed_ref_mrad_s = d->speed_ref_mrad_s;
+    s->speed_act_mrad_s = d->speed_act_mrad_s;
+    s->iq_ref_ma = d->iq_ref_ma;
+    s->iq_ma = d->foc.iq_ma;
+    s->id_ma = d->foc.id_ma;
+    s->vd_mv = d->foc.vd_mv;
+    s->vq_mv = d->foc.vq_mv;
+    s->vbus_mv = d->vbus_mv;
+    for (int k = 0; k < 3; k++) s->duty_q15[k] = d->foc.duty_q15[k];
+    s->theta_e_q16 = d->enc.theta_e;
+    if (d->posctrl == SD_POSCTRL_BPPID) {
+        s->kp_q16 = d->bp.k_q16[0];
+        s->ki_q16 = d->bp.k_q16[1];
+        s->kd_q16 = d->bp.k_q16[2];
+    } else {
+        s->kp_q16 = d->pid.kp_q16;
+        s->ki_q16 = d->pid.ki_q16;
+        s->kd_q16 = d->pid.kd_q16;
+    }
+    s->faults = d->faults;
+    s->enabled = d->enabled;
+    s->mode = d->mode;
+    s->posctrl = d->posctrl;
+    s->tick_count = d->tick_count;
+}
+
+void sd_drive_set_bp_learning(sd_drive_t *d, bool on)
+{
+    d->bp.learn = on ? 1 : 0;
+}
+
+uint32_t sd_drive_bp_weights(const sd_drive_t *d, int32_t *w_q24, uint32_t n)
+{
+    uint32_t k = 0;
+    for (int i = 0; i < SD_BP_NHID; i++)
+        for (int j = 0; j < SD_BP_NIN; j++)
+            if (k < n) w_q24[k++] = d->bp.w2_q24[i][j];
+    for (int l = 0; l < SD_BP_NOUT; l++)
+        for (int i = 0; i < SD_BP_NHID; i++)
+            if (k < n) w_q24[k++] = d->bp.w3_q24[l][i];
+    return k;
+}
