@@ -1,0 +1,39 @@
+# Bit-exactness check (included by firmware/port/stm32f405/target.mk).
+# gen_vectors (host, closed loop on the host library) records the inputs;
+# the same harness runs on the host against libstilldeck_fw.so and on the
+# Cortex-M4 under QEMU (semihosting), built from the image's objects and
+# flags; the outputs must be identical.
+TGT_BX_DIR   := tests/qemu/bitexact
+TGT_BX_BUILD := $(TGT_BUILD)/bitexact
+TGT_HOST_LIB := $(BUILD)/host/libstilldeck_fw.so
+TGT_BX_TICKS ?= 40000
+TGT_BX_HOST_FLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/core -I$(TGT_BX_DIR)
+TGT_BX_HOST_LINK  := -L$(BUILD)/host -Wl,-rpath,$(ROOT)/$(BUILD)/host -lstilldeck_fw -lm
+TGT_BX_HDRS := $(wildcard $(TGT_BX_DIR)/*.h firmware/core/*.h)
+TGT_BX_M4_OBJS := $(patsubst %.c,$(TGT_OBJDIR)/%.o,$(TGT_DIR)/startup.c \
+  $(TGT_BX_DIR)/harness.c $(TGT_BX_DIR)/hx_io_semi.c $(TGT_BX_DIR)/main_m4.c $(CORE_SRCS))
+
+$(TGT_BX_BUILD)/gen_vectors: $(TGT_BX_DIR)/gen_vectors.c $(TGT_BX_HDRS) $(TGT_HOST_LIB)
+	@mkdir -p $(@D)
+	$(HOST_CC) $(TGT_BX_HOST_FLAGS) -o $@ $< $(TGT_BX_HOST_LINK)
+
+$(TGT_BX_BUILD)/harness_host: $(TGT_BX_DIR)/harness.c $(TGT_BX_DIR)/hx_io_host.c $(TGT_BX_DIR)/main_host.c $(TGT_BX_HDRS) $(TGT_HOST_LIB)
+	@mkdir -p $(@D)
+	$(HOST_CC) $(TGT_BX_HOST_FLAGS) -o $@ $(filter %.c,$^) $(TGT_BX_HOST_LINK)
+
+$(TGT_BX_BUILD)/harness-m4.elf: $(TGT_BX_M4_OBJS) $(TGT_DIR)/slot_a.ld $(TGT_DIR)/f405_app_common.ld
+	@mkdir -p $(@D)
+	$(TGT_CC) $(TGT_LDFLAGS) -Tslot_a.ld $(TGT_BX_M4_OBJS) $(TGT_LDLIBS) -o $@
+
+$(TGT_BX_BUILD)/vectors.bin: $(TGT_BX_BUILD)/gen_vectors
+	$< $@ $(TGT_BX_TICKS)
+
+test-qemu-bitexact: $(TGT_BX_BUILD)/vectors.bin $(TGT_BX_BUILD)/harness_host $(TGT_BX_BUILD)/harness-m4.elf $(TGT_BOOT_ELF)
+	@rm -f $(TGT_BX_BUILD)/out_host.bin $(TGT_BX_BUILD)/out_m4.bin
+	$(TGT_BX_BUILD)/harness_host $(TGT_BX_BUILD)/vectors.bin $(TGT_BX_BUILD)/out_host.bin
+	cd $(TGT_BX_BUILD) && timeout 300 $(TGT_QEMU) -M netduinoplus2 -nographic -monitor none -serial none \
+	  -semihosting-config enable=on,target=native -kernel ../stilldeck-boot.elf \
+	  -device loader,file=harness-m4.elf
+	$(TGT_PY) $(TGT_BX_DIR)/compare.py $(TGT_BX_BUILD)/out_host.bin $(TGT_BX_BUILD)/out_m4.bin
+
+TEST_LATE_TARGETS += test-qemu-bitexact
