@@ -5,6 +5,7 @@
 #define BP_RN_INV_Q24   167772      /* 1/R_N = 0.01 in Q24 */
 #define BP_IN_CLAMP_Q24 (4 * FM_Q24_ONE)
 #define BP_W_CLAMP_Q24  (64 * FM_Q24_ONE)
+#define BP_UN_RAD_S     100         /* U_N: speed scale of the learning signal, rad/s */
 
 uint32_t sd_xorshift32(uint32_t *state)
 {
@@ -21,7 +22,10 @@ static int32_t sgn32(int32_t x) { return (x > 0) - (x < 0); }
 void sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16, int32_t alpha_q16,
                    uint32_t seed, uint32_t dt_us, uint32_t d_filter_us)
 {
-    for (int l = 0; l < SD_BP_NOUT; l++) b->scale_q16[l] = scale_q16[l];
+    for (int l = 0; l < SD_BP_NOUT; l++) {
+        b->scale_q16[l] = scale_q16[l] < 0 ? 0 : scale_q16[l];
+        b->scale_n_q16[l] = b->scale_q16[l] / BP_UN_RAD_S;      /* init time: division allowed */
+    }
     b->eta_q24 = fm_sat32((int64_t)eta_q16 * 256);
     b->alpha_q24 = fm_sat32((int64_t)alpha_q16 * 256);
     b->t_q32 = (int64_t)(((uint64_t)dt_us << 32) / 1000000u);
@@ -118,9 +122,9 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
         int32_t dudk[SD_BP_NOUT] = { de, et, dd };                      /* Q16 */
         int32_t d3[SD_BP_NOUT];
         for (int l = 0; l < SD_BP_NOUT; l++) {
-            /* e * du/dK (Q16 * Q16 -> Q24 via >> 8), times scale (Q16), times g' (Q24) */
+            /* e/E_N * du/dK (Q16 * Q16 -> Q24 via >> 8), times scale/U_N (Q16), times g' (Q24) */
             int32_t t = fm_sat32(((int64_t)e * dudk[l]) >> 8);
-            t = fm_sat32(((int64_t)t * b->scale_q16[l]) >> 16);
+            t = fm_sat32(((int64_t)t * b->scale_n_q16[l]) >> 16);
             t = fm_mul_q24(t, gp[l]);
             d3[l] = s * t;
         }

@@ -10,9 +10,10 @@
  *
  * Incremental PID at period T with the filtered derivative d of pid.h:
  *   u_k = clamp(u_{k-1} + Kp (e_k - e_{k-1}) + Ki T e_k + Kd (d_k - d_{k-1}), +-u_max)
- * Learning (after u_k), E = e^2/2, sgn = sgn(y_k - y_{k-1}) * sgn(u_k - u_{k-1}):
+ * Learning (after u_k) on the normalised error e/E_N and command u/U_N (U_N = 100
+ * rad/s), E = (e/E_N)^2/2, sgn = sgn(y_k - y_{k-1}) * sgn(u_k - u_{k-1}):
  *   du/dK = [e_k - e_{k-1}, T e_k, d_k - d_{k-1}]
- *   delta3_l = e_k * sgn * du/dK_l * scale_l * g'(net3_l),   g' = g (1 - g)
+ *   delta3_l = e_k/E_N * sgn * du/dK_l * scale_l/U_N * g'(net3_l),   g' = g (1 - g)
  *   dw3_li   = alpha dw3_li + eta delta3_l O2_i
  *   delta2_i = (1 - O2_i^2) sum_l delta3_l w3_li           (old w3)
  *   dw2_ij   = alpha dw2_ij + eta delta2_i O1_j
@@ -37,6 +38,7 @@ typedef struct sd_bppid {
     int32_t g_q16[SD_BP_NOUT];           /* last output-layer g() values */
     int32_t k_q16[SD_BP_NOUT];           /* live Kp, Ki, Kd (Q16.16) */
     int32_t scale_q16[SD_BP_NOUT];
+    int32_t scale_n_q16[SD_BP_NOUT];     /* scale / U_N, for the learning signal */
     int32_t eta_q24, alpha_q24;
     int64_t t_q32;                       /* T in s, Q32 */
     int32_t fs_q8, beta_q16;             /* derivative filter (pid.h) */
