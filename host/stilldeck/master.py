@@ -153,7 +153,8 @@ class CompensationMaster:
     def __init__(self, send, *, nodes=(1, 2, 3, 4, 5, 6), cycle_s=0.004, lead_s=None, ramp_s=1.0,
                  settle_s=0.5, duration_s=None, predictor=None, mru_latency_s=130e-6, heartbeat_ms=100,
                  master_heartbeat_ms=100, consumer_timeout_ms=500, sync_watchdog=False, tpdo2_every=4,
-                 sdo_timeout_s=0.5, mru_timeout_s=0.1, mru_rate_hz=200.0, neutral_tolerance_um=1000, log=None):
+                 sdo_timeout_s=0.5, mru_timeout_s=0.1, mru_rate_hz=200.0, neutral_tolerance_um=1000,
+                 sync_phase_s=None, log=None):
         if not 0.0005 <= cycle_s <= 0.1:
             raise ValueError(f"cycle {cycle_s * 1e3:g} ms outside 0.5..100 ms")
         self.send = send
@@ -164,6 +165,7 @@ class CompensationMaster:
         self.predictor = predictor if predictor is not None else DeckPredictor()
         self.mru_latency_s = mru_latency_s
         self.mru_period_s = 1.0 / mru_rate_hz
+        self.sync_phase_s = sync_phase_s   # SYNC at phase + k * cycle (None: from NMT start)
         self.heartbeat_ms, self.master_heartbeat_ms = heartbeat_ms, master_heartbeat_ms
         self.consumer_timeout_ms, self.sync_watchdog = consumer_timeout_ms, sync_watchdog
         self.tpdo2_every, self.sdo_timeout_s, self.mru_timeout_s = tpdo2_every, sdo_timeout_s, mru_timeout_s
@@ -171,13 +173,13 @@ class CompensationMaster:
         self.log = log or (lambda msg: None)
         self.state = "init"       # init, setup, enable, ramp-in, run, ramp-out, settle, done, fault
         self.error: MasterError | None = None
-        self.now = 0.0
+        self.now = -math.inf
         self._gen = None
         self._wait: _Wait | None = None
         self._sdo_resp: dict[int, bytes] = {}
         self._sync_on = False
         self._next_sync = None
-        self._next_hb = 0.0
+        self._next_hb = -math.inf
         self._stop_requested = False
         self._t_ramp = None
         self._mru_t = None
@@ -261,7 +263,7 @@ class CompensationMaster:
         if t >= self._next_hb and self.master_heartbeat_ms and self.state != "done":
             self.send(0x700 + MASTER_NODE, bytes([0x05]))
             self._next_hb = t + self.master_heartbeat_ms * 1e-3
-        if self._sync_on and t >= self._next_sync:
+        if self._sync_on and t >= self._next_sync - 1e-9:
             late = t - self._next_sync
             if late > self.cycle_s:
                 skipped = int(late / self.cycle_s)
@@ -382,6 +384,9 @@ class CompensationMaster:
             st.t_tpdo = None
         self._sync_on = True
         self._next_sync = self.now
+        if self.sync_phase_s is not None:
+            k = math.ceil((self.now - self.sync_phase_s) / self.cycle_s - 1e-9)
+            self._next_sync = self.sync_phase_s + k * self.cycle_s
         self.state = "enable"
         yield _Wait(lambda: all(st.t_tpdo is not None for st in self.nodes.values()), 0.5,
                     "no TPDO1 (statusword, position) after NMT start from node(s) " + ",".join(

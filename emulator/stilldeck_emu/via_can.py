@@ -1,0 +1,236 @@
+"""Compensation over CAN in lockstep: the emulator's six drives are the drives
+inside six firmware CANopen nodes (``sd_node_*`` of the host library), the
+MRU is node 0x30, and the host tool's :class:`stilldeck.master.CompensationMaster`
+(the same code as ``stilldeck compensate``) talks to them over the emulated
+bus (:mod:`stilldeck_emu.canbus`), everything in simulated time.
+
+Timeline: the CANopen set-up (SDO, NMT, CiA 402 enable) runs in a pre-roll
+before t = 0 with the plant frozen (commissioning before the run; the
+platform does not sag while the drives are still off). At t = 0 the physics
+starts, the MRU starts streaming and the master ramps in as the direct path
+does. Per chunk of ``chunk_s`` (default 1 ms, the log period): the bus advances to the
+chunk's start (deliveries to the nodes' receive rings, the master, the MRU,
+an optional gateway), every node runs ``sd_node_process(dt_us)`` and its
+frames go on the bus, then the master and the MRU run. A frame delivered
+inside a chunk is handled at the next chunk boundary, as a drive polling its
+CAN FIFO every ``chunk_s`` would.
+
+Latency (reported): from the MRU's sample instant to the SYNC at which the
+target computed from it is latched by the drives (``latency_ms``), and to
+the end of the CSP interpolation, where the leg reference reaches it
+(``latency_to_reference_ms``); the master predicts the deck motion ``lead``
+ahead (default 2 SYNC cycles) from its last sample to cover it.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .canbus import CanBus, CanFrame
+from . import mru as mrumod
+
+DEFAULT_CYCLE_MS = 5.0
+DEFAULT_CHUNK_S = 0.001
+PREROLL_S = 0.5
+
+
+class FirmwareNodes:
+    """Firmware CANopen nodes (one per leg) attached to the emulated bus."""
+
+    def __init__(self, bus: CanBus, fw, node_ids=(1, 2, 3, 4, 5, 6)):
+        self.bus = bus
+        self.ffi, self.lib = fw
+        self.node_ids = tuple(node_ids)
+        self.nodes = {}            # node-ID -> sd_node_t *
+        self.ports = {}            # node-ID -> BusNode
+        self._keep = []
+        self._rx = self.ffi.new("sd_can_frame_t *")
+        self._tx = self.ffi.new("sd_can_frame_t *")
+        self.t_last = None
+        self.rx_dropped = 0
+
+    def drive_factory(self, leg, cfg):
+        """For Simulation(drive_factory=...): the drive inside node ``leg``."""
+        ffi, lib = self.ffi, self.lib
+        if leg not in self.node_ids:
+            raise ValueError(f"leg {leg} has no CANopen node (nodes {self.node_ids})")
+        size = lib.sd_node_size()
+        buf = ffi.new("uint64_t[]", (size + 7) // 8)
+        self._keep.append(buf)
+        node = ffi.cast("sd_node_t *", buf)
+        rc = lib.sd_node_init(node, leg, cfg)
+        if rc != lib.SD_OK:
+            raise RuntimeError(f"sd_node_init failed for node {leg} ({rc})")
+        self.nodes[leg] = node
+        self.ports[leg] = self.bus.attach(f"drive{leg}", self._receiver(node), max_queue=256)
+        return lib.sd_node_drive(node)
+
+    def _receiver(self, node):
+        ffi, lib, f = self.ffi, self.lib, self._rx
+
+        def on_rx(frame: CanFrame, t):
+            f.id = frame.can_id
+            f.dlc = frame.dlc
+            f.rtr = 1 if frame.rtr else 0
+            ffi.memmove(f.data, frame.data.ljust(8, b"\0"), 8)
+            if not lib.sd_node_rx(node, f):
+                self.rx_dropped += 1
+        return on_rx
+
+    def process(self, t):
+        """Run every node's deferred processing for the time since the last call
+        and move their frames onto the bus (queued at t)."""
+        dt_us = 0 if self.t_last is None else int(round((t - self.t_last) * 1e6))
+        self.t_last = t
+        lib, ffi, f = self.lib, self.ffi, self._tx
+        for nid, node in self.nodes.items():
+            lib.sd_node_process(node, dt_us)
+            port = self.ports[nid]
+            while lib.sd_node_tx_pop(node, f):
+                dlc = min(int(f.dlc), 8)
+                data = b"" if f.rtr else bytes(ffi.buffer(f.data, 8))[:dlc]
+                port.send(CanFrame(int(f.id) & 0x7FF, data, rtr=bool(f.rtr), dlc=dlc), t)
+
+
+class CanLoop:
+    """Everything on the bus side of one lockstep run; serves as the
+    Simulation's setpoint source (``start(sim)``, ``step(sim, t)``)."""
+
+    def __init__(self, scenario, *, seed=0, bitrate=1_000_000, cycle_ms=DEFAULT_CYCLE_MS, chunk_s=DEFAULT_CHUNK_S,
+                 ramp_s=1.0, lead_ms=None, node_ids=(1, 2, 3, 4, 5, 6), fw=None, master_kw=None,
+                 preroll_s=PREROLL_S, realtime=False):
+        from . import fw as fwmod
+        from stilldeck.master import CompensationMaster, EstimatorAdapter
+        self.fw = fw or fwmod.load()
+        self.scenario = scenario
+        self.chunk_s = chunk_s
+        self.preroll_s = preroll_s
+        self.bus = CanBus(bitrate, "realtime" if realtime else "lockstep", seed=seed, load_window_s=0.1)
+        self.bus.now = self.bus.free_at = self.bus.t_stats0 = -preroll_s
+        self.bus.reset_stats()
+        self.nodes = FirmwareNodes(self.bus, self.fw, node_ids)
+        self.master_port = self.bus.attach("master", self._master_rx, max_queue=256)
+        self.mru_port = self.bus.attach("mru", self._mru_rx, max_queue=16)
+        self.mru_sample_t = {}
+        kw = dict(master_kw or {})
+        # SYNC one chunk after each MRU sample (the sample is then at the master),
+        # lead = 2 cycles + one chunk (the drives handle the SYNC at the next chunk)
+        kw.setdefault("sync_phase_s", chunk_s)
+        self.master = CompensationMaster(
+            self._master_send, nodes=node_ids, cycle_s=cycle_ms * 1e-3,
+            lead_s=(2 * cycle_ms * 1e-3 + chunk_s) if lead_ms is None else lead_ms * 1e-3, ramp_s=ramp_s,
+            predictor=EstimatorAdapter(scenario.make_estimator()), sync_watchdog=True, **kw)
+        self.mru = mrumod.MruNode(self._mru_send, scenario, seed=seed, t_start=0.0)
+        self.gateways = []
+        self.sync_times = []
+        self.mru_rx_delay = []
+        self.bus.taps.append(self._tap)
+        self.started = False
+
+    # -- bus glue --------------------------------------------------------------
+    def _master_send(self, can_id, data):
+        self.master_port.send(CanFrame(can_id, bytes(data)))
+
+    def _master_rx(self, frame, t):
+        self.master.on_frame(frame.can_id, frame.data, t)
+
+    def _mru_send(self, can_id, data, t):
+        if can_id == mrumod.TPDO1_COB:
+            self.mru_sample_t[data[6]] = t
+        self.mru_port.send(CanFrame(can_id, bytes(data)), t)
+
+    def _mru_rx(self, frame, t):
+        self.mru.on_frame(frame.can_id, frame.data, t)
+
+    def _tap(self, d):
+        if d.frame.can_id == 0x080:
+            self.sync_times.append(d.t_end)
+        elif d.frame.can_id == mrumod.TPDO1_COB:
+            self.mru_rx_delay.append(d.t_end - self.mru_sample_t.get(d.frame.data[6], d.t_queued))
+
+    def tick(self, t):
+        """One lockstep step at time t (see the module docstring)."""
+        for g in self.gateways:
+            g.poll()
+        self.bus.advance_to(t)
+        self.nodes.process(t)
+        self.master.poll(t)
+        if t >= 0:
+            self.mru.poll(t)
+        if self.master.state == "fault":
+            raise RuntimeError(f"compensation master: {self.master.error}")
+
+    # -- Simulation setpoint source -------------------------------------------------
+    def start(self, sim):
+        """The pre-roll: CANopen set-up with the plant frozen, up to t = 0."""
+        n = int(round(self.preroll_s / self.chunk_s))
+        for k in range(n):
+            self.tick(-self.preroll_s + k * self.chunk_s)
+        if self.master.state != "enable" or any(st.state != "OPERATION ENABLED"
+                                                 for st in self.master.nodes.values()):
+            raise RuntimeError(f"CANopen set-up not finished in the {self.preroll_s:g} s pre-roll "
+                               f"(master state {self.master.state})")
+        self.bus.advance_to(0.0)
+        self.bus.reset_stats()       # bus load and latency over the run itself
+        self.started = True
+
+    def step(self, sim, t):
+        self.tick(t)
+
+    # -- results -----------------------------------------------------------------------
+    def latency(self):
+        """(to latch, to reference) in ms, means over the cycles with a sample."""
+        syncs = np.asarray(self.sync_times)
+        lat = []
+        for t_sync, _t_meas, cnt in self.master.trace:
+            if cnt is None or cnt not in self.mru_sample_t:
+                continue
+            t_s = self.mru_sample_t[cnt]
+            if t_s > t_sync:     # counter wrapped onto a newer sample
+                continue
+            i = np.searchsorted(syncs, t_sync + 0.5 * self.master.cycle_s)
+            if i >= len(syncs):
+                continue
+            # handled by the node at the first chunk boundary after delivery
+            t_latch = math.ceil(syncs[i] / self.chunk_s - 1e-9) * self.chunk_s
+            lat.append(t_latch - t_s)
+        if not lat:
+            return None, None
+        m = 1e3 * float(np.mean(lat))
+        return m, m + self.master.cycle_s * 1e3
+
+    def summary(self) -> dict:
+        s = self.bus.stats()
+        lat, lat_ref = self.latency()
+        return {
+            "bus_load": round(s["bus_load"], 4),
+            "bus_load_max_100ms": round(s["max_window_load"], 4),
+            "latency_ms": None if lat is None else round(lat, 3),
+            "latency_to_reference_ms": None if lat_ref is None else round(lat_ref, 3),
+            "mru_to_master_ms": round(1e3 * float(np.mean(self.mru_rx_delay)), 4) if self.mru_rx_delay else None,
+            "can": {
+                "bitrate": s["bitrate"], "cycle_ms": self.master.cycle_s * 1e3,
+                "lead_ms": self.master.lead_s * 1e3, "frames": s["frames"],
+                "frames_per_s": round(s["frames"] / max(s["elapsed_s"], 1e-9), 1),
+                "queue_latency_mean_us": round(s["queue_latency_mean_us"], 2),
+                "queue_latency_max_us": round(s["queue_latency_max_us"], 2),
+                "error_frames": s["error_frames"], "lost_frames": s["lost_frames"],
+                "master": self.master.stats(), "node_rx_dropped": self.nodes.rx_dropped,
+            },
+        }
+
+
+def run(scenario, controller="pid", *, seed=0, duration_s=10.0, sim_config=None, cycle_ms=DEFAULT_CYCLE_MS,
+        chunk_s=DEFAULT_CHUNK_S, bitrate=1_000_000, lead_ms=None, progress=None, fw=None):
+    """One lockstep run over CAN; returns (RunResult, summary dict)."""
+    from .sim import SimConfig, Simulation
+    cfg = sim_config or SimConfig()
+    cfg.chunk_s = chunk_s
+    loop = CanLoop(scenario, seed=seed, bitrate=bitrate, cycle_ms=cycle_ms, chunk_s=chunk_s, ramp_s=cfg.ramp_s,
+                   lead_ms=lead_ms, fw=fw)
+    sim = Simulation(scenario, controller, seed=seed, config=cfg, drive_factory=loop.nodes.drive_factory,
+                     setpoint_source=loop, fw=loop.fw)
+    res = sim.run(duration_s, progress=progress)
+    return res, loop.summary()
