@@ -119,7 +119,8 @@ class Scenario:
         """Kalman deck-motion estimator tuned to this case's motion and sensor."""
         sensor = self.make_sensor(0)
         banks = [OscillatorBank.from_components(np.abs(self.omega), np.abs(self.coef[:, d]) ** 2 / 2.0,
-                                                narrow=self.name.startswith("regular"))
+                                                narrow=self.name.startswith("regular"),
+                                                stages=DeckEstimator.STAGES)
                  for d in range(3)]
         return DeckEstimator(banks, dt=1.0 / sensor.rate_hz, meas_std=sensor.total_noise_std(),
                              latency_s=sensor.latency_s)

@@ -109,12 +109,12 @@ def discretise(hs: float, tp: float, seed: int, *, name: str = "jonswap",
     return WaveComponents(omega=omega, amp=amp, phase=phase, d_omega=dw)
 
 
-def sum_of_cosines(t, omega, phase, coef, *, chunk: int = 4096) -> np.ndarray:
-    """y[:, m] = Re sum_n coef[n, m] exp(j (omega[n] t + phase[n])).
+def sum_of_cosines_reference(t, omega, phase, coef, *, chunk: int = 4096) -> np.ndarray:
+    """y[:, m] = Re sum_n coef[n, m] exp(j (omega[n] t + phase[n])), directly.
 
     t: (T,) times; omega, phase: (N,); coef: (N, M) complex amplitudes.
-    Evaluated in chunks of `chunk` samples so memory stays at chunk x N.
-    Returns a (T, M) float array.
+    One cos and one sin per sample and component, in chunks of `chunk`
+    samples. The readable reference for sum_of_cosines. Returns (T, M).
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     coef = np.asarray(coef, dtype=complex)
@@ -125,4 +125,51 @@ def sum_of_cosines(t, omega, phase, coef, *, chunk: int = 4096) -> np.ndarray:
         arg = np.multiply.outer(t[i:i + chunk], omega)
         arg += phase
         out[i:i + chunk] = np.cos(arg) @ cre - np.sin(arg) @ cim
+    return out
+
+
+_BLOCK_CACHE: dict = {}
+
+
+def _block_rotations(dt: float, m: int, omega: np.ndarray):
+    """exp(j omega k dt) for k < m, split in real and imaginary parts (cached)."""
+    key = (dt, m, omega.tobytes())
+    hit = _BLOCK_CACHE.get(key)
+    if hit is None:
+        arg = np.multiply.outer(dt * np.arange(m), omega)
+        hit = (np.cos(arg), np.sin(arg))
+        if len(_BLOCK_CACHE) >= 4:  # a few grids (scenarios x sample rates)
+            _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
+        _BLOCK_CACHE[key] = hit
+    return hit
+
+
+def sum_of_cosines(t, omega, phase, coef, *, chunk: int = 2048) -> np.ndarray:
+    """Same as sum_of_cosines_reference, faster on uniformly spaced times.
+
+    On a uniform grid t_i = t_0 + i dt, exp(j w t_{c+k}) = exp(j w t_c)
+    exp(j w k dt): the second factor is the same for every chunk, so it is
+    computed once and each chunk costs one matrix product instead of a cos and
+    a sin per sample and component. Other time vectors use the reference.
+    """
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    omega = np.ascontiguousarray(omega, dtype=float)
+    if t.size < 64:
+        return sum_of_cosines_reference(t, omega, phase, coef)
+    d = np.diff(t)
+    dt = float(d[0])
+    if dt <= 0 or np.max(np.abs(d - dt)) > 1e-9 * max(dt, 1e-300) + 1e-12:
+        return sum_of_cosines_reference(t, omega, phase, coef)
+    # The grid's mean spacing, rounded to 12 digits so that chunks of one grid
+    # share the cached rotations (the rounding moves a sample by < 1e-12 dt k).
+    dt = float(f"{(t[-1] - t[0]) / (t.size - 1):.12g}")
+    coef = np.asarray(coef, dtype=complex)
+    m = int(chunk)
+    rc, rs = _block_rotations(dt, m, omega)
+    out = np.empty((t.size, coef.shape[1]))
+    for i in range(0, t.size, m):
+        n = min(m, t.size - i)
+        z = np.exp(1j * (omega * (t[0] + i * dt) + phase))
+        w = coef * z[:, None]
+        out[i:i + n] = rc[:n] @ w.real - rs[:n] @ w.imag
     return out

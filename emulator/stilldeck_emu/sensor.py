@@ -138,9 +138,11 @@ class OscillatorBank:
     variance: np.ndarray  # stationary variance of each oscillator
 
     BANK_SIZE = 16
+    NARROW_ZETA = 0.002
+    BAND_TAIL = 1e-5  # variance left out below and above the band
 
     @classmethod
-    def from_components(cls, omega_abs, variance, *, narrow=False, size=BANK_SIZE):
+    def from_components(cls, omega_abs, variance, *, narrow=False, size=None, stages=1):
         """Bank matching a line spectrum (component |omega| and variance a^2/2).
 
         narrow: a single oscillator at the mean frequency (regular motion).
@@ -148,43 +150,72 @@ class OscillatorBank:
         of the variance, each with the variance of its band and a damping
         whose half-power bandwidth spans the band.
         """
+        size = cls.BANK_SIZE if size is None else int(size)
         w = np.asarray(omega_abs, dtype=float)
         v = np.asarray(variance, dtype=float)
         total = float(v.sum())
         if narrow or w.size == 1:
             wc = float(np.sum(w * v) / total) if total > 0 else float(np.mean(w))
-            z = np.array([0.005])
+            z = np.array([cls.NARROW_ZETA])
             return cls(np.array([wc]), z, np.array([max(total, 1e-18)]))
         order = np.argsort(w)
         w, v = w[order], v[order]
         if total > 0:
             cum = np.cumsum(v) / total
-            lo = w[min(np.searchsorted(cum, 0.001), w.size - 1)]
-            hi = w[min(np.searchsorted(cum, 0.999), w.size - 1)]
+            lo = w[min(np.searchsorted(cum, cls.BAND_TAIL), w.size - 1)]
+            hi = w[min(np.searchsorted(cum, 1.0 - cls.BAND_TAIL), w.size - 1)]
         else:
             lo, hi = w[0], w[-1]
         hi = max(hi, lo * 1.5)
         edges = np.geomspace(lo, hi, size + 1)
         r = edges[1] / edges[0]
         centres = np.sqrt(edges[:-1] * edges[1:])
-        zeta = np.full(size, (math.sqrt(r) - 1.0 / math.sqrt(r)) / 2.0)
+        # Half-power bandwidth of a resonance 2 zeta w spans the bin; n stages in
+        # cascade narrow it by sqrt(2^(1/n) - 1), so widen each stage by that.
+        narrowing = math.sqrt(2.0 ** (1.0 / stages) - 1.0)
+        zeta = np.full(size, min(0.7, (math.sqrt(r) - 1.0 / math.sqrt(r)) / 2.0 / narrowing))
         idx = np.clip(np.searchsorted(edges, w) - 1, 0, size - 1)
         var = np.bincount(idx, weights=v, minlength=size)
         var = np.maximum(var, 1e-9 * max(total, 1e-18))
         return cls(centres, zeta, var)
 
 
-def _phi_blocks(omega, zeta, tau):
-    """Transition of x'' + 2 z w x' + w^2 x = 0 over tau: 2x2 blocks (f11, f12, f21, f22)."""
-    s = zeta * omega
-    wd = omega * np.sqrt(1.0 - zeta**2)
-    e = np.exp(-s * tau)
-    c, sn = np.cos(wd * tau), np.sin(wd * tau)
-    return e * (c + s / wd * sn), e * sn / wd, -e * omega**2 / wd * sn, e * (c - s / wd * sn)
+def expm(a):
+    """Matrix exponential (batched over leading axes): scaling and squaring of a
+    degree-16 Taylor series (error < 1e-16 once the norm is scaled below 1/2)."""
+    a = np.asarray(a, dtype=float)
+    norm = float(np.max(np.sum(np.abs(a), axis=-1))) if a.size else 0.0
+    sq = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    a = a / 2.0**sq
+    eye = np.broadcast_to(np.eye(a.shape[-1]), a.shape)
+    out = eye.copy()
+    term = eye.copy()
+    for k in range(1, 17):
+        term = term @ a / k
+        out = out + term
+        if np.max(np.abs(term)) <= 1e-18 * np.max(np.abs(out)):
+            break  # converged (and no denormal-slow tiny products)
+    for _ in range(sq):
+        out = out @ out
+    return out
+
+
+def _lyapunov(f, qc):
+    """P with F P + P F^T + Qc = 0 (small dense F, Kronecker form)."""
+    n = f.shape[0]
+    eye = np.eye(n)
+    lhs = np.kron(eye, f) + np.kron(f, eye)
+    return np.linalg.solve(lhs, -qc.reshape(-1)).reshape(n, n)
 
 
 class DeckEstimator:
     """Steady-state Kalman filters (heave, roll, pitch) on oscillator-bank models.
+
+    Each band of a dof is `stages` identical oscillators in cascade, driven by
+    white noise scaled so that the band has its variance: with stages = 2
+    the model spectrum is a squared resonance, falling as omega^-8 away from
+    the band, so the filter passes far less noise than a single oscillator
+    (omega^-4) would. A random-walk level takes offsets and bias.
 
     update(t, heave_m, roll_rad, pitch_rad) at the sensor's samples;
     predict(t_ahead) -> (heave_m, roll_rad, pitch_rad, heave_v, roll_v, pitch_v)
@@ -193,61 +224,78 @@ class DeckEstimator:
 
     LEVEL_PRIOR_STD = (5e-3, math.radians(0.5), math.radians(0.5))
     LEVEL_WALK = (1e-5, 1e-5, 1e-5)  # level random walk, units per sqrt(s)
+    STEADY_AFTER = 2000  # samples of the time-varying filter at most (10 s at 200 Hz)
+    STAGES = 2
 
-    def __init__(self, banks, *, dt, meas_std, latency_s=0.0):
+    def __init__(self, banks, *, dt, meas_std, latency_s=0.0, stages=None):
         if len(banks) != 3:
             raise ValueError("need one oscillator bank per dof (heave, roll, pitch)")
-        sizes = {b.omega.size for b in banks}
-        if len(sizes) != 1:
+        if len({b.omega.size for b in banks}) != 1:
             raise ValueError("oscillator banks must have equal sizes")
         self.dt = float(dt)
         self.latency_s = float(latency_s)
+        self.stages = int(self.STAGES if stages is None else stages)
+        if self.stages not in (1, 2, 3):
+            raise ValueError(f"stages must be 1, 2 or 3, got {stages!r}")
         self.omega = np.stack([b.omega for b in banks])   # (3, K)
         self.zeta = np.stack([b.zeta for b in banks])
         self.variance = np.stack([b.variance for b in banks])
         self.meas_std = np.maximum(np.asarray(meas_std, dtype=float), MEAS_STD_FLOOR)
         K = self.omega.shape[1]
-        self.n = 2 * K + 1
-        self._phi = np.stack([self._phi_matrix(d, self.dt) for d in range(3)])
-        self._q = np.stack([self._q_matrix(d, self.dt) for d in range(3)])
-        self._c = np.zeros(self.n)
-        self._c[:K] = 1.0
+        bs = 2 * self.stages
+        self.n = bs * K + 1
+        self._c = np.zeros(self.n)      # position output: x of every band + level
+        self._c[0:bs * K:bs] = 1.0
         self._c[-1] = 1.0
+        self._cv = np.zeros(self.n)     # velocity output
+        self._cv[1:bs * K:bs] = 1.0
+        self._f = np.zeros((3, self.n, self.n))
+        self._qc = np.zeros((3, self.n, self.n))
+        self._p0 = np.zeros((3, self.n, self.n))
+        for d in range(3):
+            for k in range(K):
+                fk, pk, qk = self._band(self.omega[d, k], self.zeta[d, k], self.variance[d, k])
+                sl = slice(bs * k, bs * (k + 1))
+                self._f[d, sl, sl], self._p0[d, sl, sl], self._qc[d, sl, sl] = fk, pk, qk
+            self._qc[d, -1, -1] = self.LEVEL_WALK[d] ** 2
+            self._p0[d, -1, -1] = self.LEVEL_PRIOR_STD[d] ** 2
+        self._phi, self._q = self._discretise(self.dt)
         self._r = self.meas_std**2
         self._p_prior_ss = np.stack([self._dare(d) for d in range(3)])
         self._k_ss = np.stack([self._gain(self._p_prior_ss[d], d) for d in range(3)])
+        self._m_ss = self._steady_matrix(self._phi)
+        self._pred_cache = {}
         self.reset()
 
     # -- model matrices -------------------------------------------------------
-    def _phi_matrix(self, d, tau):
-        K = self.omega.shape[1]
-        f11, f12, f21, f22 = _phi_blocks(self.omega[d], self.zeta[d], tau)
-        m = np.zeros((self.n, self.n))
-        i = np.arange(K)
-        m[i, i], m[i, K + i], m[K + i, i], m[K + i, K + i] = f11, f12, f21, f22
-        m[-1, -1] = 1.0
-        return m
+    def _band(self, w, z, var):
+        """Continuous model of one band: (F, stationary P, Qc) of its 2*stages states."""
+        bs = 2 * self.stages
+        f = np.zeros((bs, bs))
+        for st in range(self.stages):
+            i = 2 * st
+            f[i, i + 1] = 1.0
+            f[i + 1, i] = -w * w
+            f[i + 1, i + 1] = -2.0 * z * w
+            if st + 1 < self.stages:
+                f[i + 1, i + 2] = 1.0  # stage st is driven by the position of stage st+1
+        qc = np.zeros((bs, bs))
+        qc[-1, -1] = 1.0
+        p = _lyapunov(f, qc)
+        scale = var / p[0, 0]
+        return f, 0.5 * (p + p.T) * scale, qc * scale
 
-    def _q_matrix(self, d, tau):
-        K = self.omega.shape[1]
-        w, z, v = self.omega[d], self.zeta[d], self.variance[d]
-        q = 4.0 * z * w**3 * v  # white-noise intensity giving the stationary variance v
-        m = np.zeros((self.n, self.n))
-        i = np.arange(K)
-        m[i, i] = q * tau**3 / 3.0
-        m[i, K + i] = m[K + i, i] = q * tau**2 / 2.0
-        m[K + i, K + i] = q * tau
-        m[-1, -1] = self.LEVEL_WALK[d] ** 2 * tau
-        return m
-
-    def _stationary(self, d):
-        K = self.omega.shape[1]
-        p = np.zeros((self.n, self.n))
-        i = np.arange(K)
-        p[i, i] = self.variance[d]
-        p[K + i, K + i] = self.variance[d] * self.omega[d] ** 2
-        p[-1, -1] = self.LEVEL_PRIOR_STD[d] ** 2
-        return p
+    def _discretise(self, dt):
+        """(Phi, Qd) over dt for every dof (Van Loan)."""
+        n = self.n
+        m = np.zeros((3, 2 * n, 2 * n))
+        m[:, :n, :n] = -self._f * dt
+        m[:, :n, n:] = self._qc * dt
+        m[:, n:, n:] = self._f.transpose(0, 2, 1) * dt
+        e = expm(m)
+        phi = e[:, n:, n:].transpose(0, 2, 1)
+        q = phi @ e[:, :n, n:]
+        return phi, 0.5 * (q + q.transpose(0, 2, 1))
 
     def _gain(self, p_prior, d):
         pc = p_prior @ self._c
@@ -259,24 +307,25 @@ class DeckEstimator:
         g = np.outer(self._c, self._c) / self._r[d]
         h = self._q[d].copy()
         eye = np.eye(self.n)
-        for _ in range(80):
+        for _ in range(100):
             w = np.linalg.solve(eye + g @ h, np.hstack([a, g @ a.T]))
             wa, wg = w[:, :self.n], w[:, self.n:]
             h_new = h + a.T @ h @ wa
             g = g + a @ wg
             a = a @ wa
-            if np.max(np.abs(h_new - h)) <= 1e-13 * max(np.max(np.abs(h_new)), 1e-300):
-                h = h_new
-                break
+            done = np.max(np.abs(h_new - h)) <= 1e-12 * max(np.max(np.abs(h_new)), 1e-300)
             h = h_new
+            if done:
+                break
         return 0.5 * (h + h.T)
 
     # -- filtering ------------------------------------------------------------
     def reset(self):
         """Forget all measurements."""
         self._x = np.zeros((3, self.n))
-        self._p = np.stack([self._stationary(d) for d in range(3)])  # prior at the first sample
+        self._p = self._p0.copy()  # stationary prior at the first sample
         self._steady = False
+        self._n_tv = 0
         self._t = None
 
     @property
@@ -286,8 +335,11 @@ class DeckEstimator:
 
     def update(self, t, heave_m, roll_rad, pitch_rad):
         """Fuse the measurement taken at time t (scalars, or equal-length arrays)."""
-        ts = np.atleast_1d(np.asarray(t, dtype=float))
-        ys = np.stack(np.broadcast_arrays(*[np.atleast_1d(np.asarray(v, dtype=float))
+        if np.ndim(t) == 0:
+            self._update1(float(t), np.array([heave_m, roll_rad, pitch_rad], dtype=float))
+            return
+        ts = np.asarray(t, dtype=float).ravel()
+        ys = np.stack(np.broadcast_arrays(*[np.asarray(v, dtype=float).ravel()
                                             for v in (heave_m, roll_rad, pitch_rad)]), axis=1)
         if ys.shape[0] != ts.size:
             raise ValueError("update: t and the measurements must have equal lengths")
@@ -295,46 +347,69 @@ class DeckEstimator:
             self._update1(float(ts[i]), ys[i])
 
     def _update1(self, t, y):
+        if not (math.isfinite(t) and math.isfinite(y[0]) and math.isfinite(y[1])
+                and math.isfinite(y[2])):
+            raise ValueError(f"DeckEstimator.update: non-finite input at t={t!r}: {y!r}")
+        x = self._x
         if self._t is not None:
             dt = t - self._t
             if not dt > 0:
                 raise ValueError(f"DeckEstimator.update: time must increase (got {t} after {self._t})")
-            if abs(dt - self.dt) <= 1e-9 * max(1.0, self.dt):
-                phi, q = self._phi, self._q
-            else:
-                phi = np.stack([self._phi_matrix(d, dt) for d in range(3)])
-                q = np.stack([self._q_matrix(d, dt) for d in range(3)])
-            self._x = np.einsum("dij,dj->di", phi, self._x)
-            if not self._steady:
-                self._p = phi @ self._p @ phi.transpose(0, 2, 1) + q
+            nominal = abs(dt - self.dt) <= 1e-6 * self.dt
+            if self._steady:
+                # x+ = (I - K C) Phi x + K y: one small batched product.
+                m = self._m_ss if nominal else self._steady_matrix(self._discretise(dt)[0])
+                x = np.matmul(m, x[:, :, None])[:, :, 0]
+                x += self._k_ss * y[:, None]
+                self._x = x
+                self._t = t
+                return
+            phi, q = (self._phi, self._q) if nominal else self._discretise(dt)
+            x = np.matmul(phi, x[:, :, None])[:, :, 0]
+            self._p = phi @ self._p @ phi.transpose(0, 2, 1) + q
         self._t = t
-        innov = y - self._x @ self._c
-        if self._steady:
-            gain = self._k_ss
-        else:
-            pc = self._p @ self._c                      # (3, n)
-            gain = pc / (pc @ self._c + self._r)[:, None]
-            self._p = self._p - gain[:, :, None] * pc[:, None, :]
-            if np.max(np.abs(gain - self._k_ss)) <= 1e-4 * np.max(np.abs(self._k_ss)):
-                self._steady = True
-        self._x = self._x + gain * innov[:, None]
+        # Time-varying Kalman update from the stationary prior, until the gain
+        # has settled (or STEADY_AFTER samples), then the steady-state filter.
+        innov = y - x @ self._c
+        pc = self._p @ self._c                      # (3, n)
+        gain = pc / (pc @ self._c + self._r)[:, None]
+        self._p = self._p - gain[:, :, None] * pc[:, None, :]
+        self._x = x + gain * innov[:, None]
+        self._n_tv += 1
+        if self._n_tv >= self.STEADY_AFTER or \
+                np.max(np.abs(gain - self._k_ss)) <= 1e-3 * np.max(np.abs(self._k_ss)):
+            self._steady = True
+
+    def _steady_matrix(self, phi):
+        ikc = np.eye(self.n)[None] - self._k_ss[:, :, None] * self._c[None, None, :]
+        return ikc @ phi
+
+    def _output_matrix(self, tau):
+        """(3, 2, n): state -> (position, velocity) of each dof at tau ahead."""
+        phi = expm(self._f * tau)
+        return np.stack([self._c @ phi, self._cv @ phi], axis=1)
 
     def predict(self, t_ahead=0.0):
         """Deck motion at t_last + t_ahead: (heave_m, roll_rad, pitch_rad, heave_v, roll_v, pitch_v).
 
-        Scalars for a scalar t_ahead, arrays for an array. Before the first
-        update everything is zero.
+        Scalars for a scalar t_ahead, 1-D arrays for a 1-D array. Before the
+        first update everything is zero.
         """
-        tau = np.asarray(t_ahead, dtype=float) + self.latency_s
-        K = self.omega.shape[1]
-        pos, vel, lev = self._x[:, :K], self._x[:, K:2 * K], self._x[:, -1]
-        ex = (Ellipsis,) + (None,) * tau.ndim
-        f11, f12, f21, f22 = _phi_blocks(self.omega[ex], self.zeta[ex], tau)
-        p = np.sum(f11 * pos[ex] + f12 * vel[ex], axis=1) + lev[ex[:2]]
-        v = np.sum(f21 * pos[ex] + f22 * vel[ex], axis=1)
-        if tau.ndim == 0:
-            return tuple(float(a) for a in (*p, *v))
-        return (*p, *v)
+        if np.ndim(t_ahead) == 0:
+            # Horizon rounded to 1 us for the cache (error < 0.5 us x velocity).
+            key = round((float(t_ahead) + self.latency_s) * 1e6)
+            m = self._pred_cache.get(key)
+            if m is None:
+                m = self._output_matrix(key * 1e-6)
+                if len(self._pred_cache) >= 64:
+                    self._pred_cache.clear()
+                self._pred_cache[key] = m
+            o = np.matmul(m, self._x[:, :, None]).ravel().tolist()
+            return (o[0], o[2], o[4], o[1], o[3], o[5])
+        taus = np.asarray(t_ahead, dtype=float).ravel()
+        out = np.array([np.matmul(self._output_matrix(tau + self.latency_s),
+                                  self._x[:, :, None])[:, :, 0] for tau in taus])  # (M, 3, 2)
+        return (out[:, 0, 0], out[:, 1, 0], out[:, 2, 0], out[:, 0, 1], out[:, 1, 1], out[:, 2, 1])
 
     # -- characterisation -----------------------------------------------------
     def frequency_response(self, dof: int, omega, t_ahead=0.0):
@@ -342,8 +417,8 @@ class DeckEstimator:
         the measurement's own time + t_ahead (latency not included), at omega (rad/s)."""
         w = np.atleast_1d(np.asarray(omega, dtype=float))
         k = self._k_ss[dof]
-        m = (np.eye(self.n) - np.outer(k, self._c)) @ self._phi[dof]
-        c_out = self._c @ self._phi_matrix(dof, t_ahead)
+        m = self._m_ss[dof]
+        c_out = self._output_matrix(t_ahead)[dof, 0]
         out = np.empty(w.size, dtype=complex)
         for i, wi in enumerate(w):
             zinv = np.exp(-1j * wi * self.dt)
