@@ -18,6 +18,9 @@
 #include "can.h"
 #include "clock.h"
 #include "control.h"
+#if TGT_HAVE_CORE
+#include "isr.h"
+#endif
 #include "encoder.h"
 #include "f405_regs.h"
 #include "image_header.h"
@@ -40,22 +43,14 @@
 #define TGT_PWM_HZ       20000u
 #define TGT_DEAD_NS      500u
 #define TGT_IWDG_MS      100u
-#define TGT_MEM_BYTES    (48u * 1024u)   /* drive or node instance (sd_*_size() checked at boot) */
+#define TGT_MEM_BYTES    (16u * 1024u)   /* drive or node instance (sd_*_size() checked at boot) */
 
 #if TGT_HAVE_CORE
 static uint64_t g_mem[TGT_MEM_BYTES / 8u];
 #endif
 static sd_port_t g_port;
 static tgt_port_ctx_t g_port_ctx;
-static tgt_ctl_t g_ctl;
 
-void ADC_IRQHandler(void)
-{
-    tgt_adc_ack();
-#if TGT_HAVE_CORE
-    if (g_ctl.drive) tgt_ctl_step(&g_ctl);
-#endif
-}
 
 static inline uint32_t crit_enter(void)
 {
@@ -103,7 +98,6 @@ int main(void)
     if (wd_reset) say("reset: by the independent watchdog\n");
 
     tgt_port_init(&g_port, &g_port_ctx, TGT_SLOT_ORIGIN);
-    g_ctl.port = &g_port;
 
     sd_drive_t *drive = 0;
 #if TGT_HAVE_CORE
@@ -131,6 +125,7 @@ int main(void)
 #endif
 #else
     say("drive: control core not linked in this build\n");
+    (void)drive;
 #endif
 
     say("encoder: ");
@@ -140,7 +135,10 @@ int main(void)
     say(adc_rc == TGT_ADC_OK ? "ADC1 injected IA/IB/VBUS on TIM1 CC4\n" : "absent\n");
     /* The drive is attached before TIM1 starts: the first trigger may come
      * right after tgt_pwm_init. */
-    g_ctl.drive = drive;
+#if TGT_HAVE_CORE
+    tgt_isr_ctl.port = &g_port;
+    tgt_isr_ctl.drive = drive;
+#endif
     uint32_t dead_ns = 0u;
     (void)tgt_pwm_dtg(TGT_DEAD_NS, &dead_ns);
     tgt_pwm_err_t pwm_rc = tgt_pwm_init(TGT_PWM_HZ, TGT_DEAD_NS);
@@ -221,7 +219,11 @@ int main(void)
 #endif
             say_kv("alive t=", last_ms);
             say_kv(" loops=", loops);
-            say_kv(" isr=", g_ctl.ticks);
+#if TGT_HAVE_CORE
+            say_kv(" isr=", tgt_isr_ctl.ticks);
+#else
+            say(" isr=0");
+#endif
             say(" can=");
             say(!cs.present ? "absent" : cs.bus_off ? "bus-off" : "ok");
             say_kv(" tec=", cs.tec);
