@@ -1,0 +1,46 @@
+/* Full definition of a CANopen node (for C users that embed it). */
+#ifndef SD_NODE_H
+#define SD_NODE_H
+
+#include "node_api.h"
+#include "drive.h"
+#include "co.h"
+#include "ds402.h"
+
+#define SD_NODE_PROG_MAX_BYTES (1024u * 1024u)   /* STM32F405 flash */
+#define SD_NODE_STANDSTILL_UM_S 1000              /* quick stop finished below 1 mm/s ... */
+#define SD_NODE_STANDSTILL_US   10000u            /* ... for 10 ms */
+
+struct sd_node {
+    sd_drive_t        drive;     /* by value: the node owns its drive */
+    co_t              co;
+    co_ds402_t        ds402;
+    sd_drive_config_t cfg;       /* the drive's configuration as the OD sees it (CO_S_CFG) */
+    sd_drive_config_t cfg_boot;  /* from sd_node_init; restored by NMT reset node */
+    sd_signals_t      sig;
+    uint32_t reported_faults;    /* drive fault bits already signalled by EMCY */
+    uint32_t standstill_us;
+    uint32_t prog_crc;           /* running CRC-32 of a program download */
+    uint32_t prog_bytes;
+    uint8_t  node_id;
+    uint8_t  comm_fault;         /* CO_SRC_HEARTBEAT / CO_SRC_SYNC latched (0x6007 = 1) */
+    uint8_t  enable_fault;       /* the drive refused to enable */
+    uint8_t  limit_active;       /* last CSP target was clamped to the soft limits */
+    uint8_t  in_update;          /* re-entrancy guard of the state machine update */
+    uint8_t  qs_comm;            /* quick stop from a communication loss: always ends in Switch On Disabled */
+};
+
+/* node_ds402.c */
+void sd_node_refresh(sd_node_t *n);
+void sd_node_update(sd_node_t *n);
+void sd_node_on_sync(void *ctx, uint32_t period_us);
+void sd_node_on_comm_loss(void *ctx, uint8_t source);
+void sd_node_on_nmt(void *ctx, uint8_t from, uint8_t to);
+/* node_od.c */
+uint32_t sd_node_od_check(void *ctx, const co_od_entry_t *e, const uint8_t *val, uint32_t len);
+void     sd_node_od_written(void *ctx, const co_od_entry_t *e);
+uint32_t sd_node_od_domain(void *ctx, const co_od_entry_t *e, uint8_t phase, uint32_t offset,
+                           const uint8_t *data, uint32_t len);
+void     sd_node_on_reset(void *ctx, uint8_t what);
+
+#endif

@@ -1,0 +1,56 @@
+/* CANopen node = one leg drive + its CANopen stack (CiA 301/402). Public API
+ * for the target's main loop, the emulator and the host tool (through cffi,
+ * which reads this file after port.h and drive_api.h with '#' lines stripped:
+ * fixed-width types, enums, structs and prototypes only).
+ *
+ * Use: sd_node_init() once; hand every received frame to sd_node_rx() (short,
+ * ISR-safe against sd_node_process() on one core: it only copies into a ring);
+ * call sd_node_process(dt_us) regularly (every 100-1000 us) with the elapsed
+ * time: it handles the received frames and runs every timer; then move the
+ * frames sd_node_tx_pop() yields to the bus. The drive inside is ticked by
+ * its owner (target ISR, emulator) with sd_drive_tick(sd_node_drive(n), ...).
+ * COB-IDs: NMT 0x000, SYNC 0x080, EMCY 0x080+id, TPDO1..4 0x180/0x280/0x380/0x480+id,
+ * RPDO1..4 0x200/0x300/0x400/0x500+id, SDO 0x600+id -> 0x580+id, heartbeat 0x700+id. */
+#ifndef SD_NODE_API_H
+#define SD_NODE_API_H
+
+#include <stdint.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include "port.h"
+#include "drive_api.h"
+
+typedef struct sd_node sd_node_t;
+
+typedef struct sd_node_stats {
+    uint32_t rx_frames;        /* frames handled */
+    uint32_t rx_dropped;       /* sd_node_rx() found the receive ring full */
+    uint32_t tx_dropped;       /* transmit ring full: frame lost */
+    uint32_t sdo_aborts;       /* aborts sent by the SDO server */
+    uint32_t rpdo_len_errors;  /* RPDOs shorter than their mapping */
+    uint32_t sync_count;       /* SYNCs received */
+    uint32_t ignored;          /* frames with a DLC/RTR not valid for their service */
+    uint32_t emcy_count;       /* entries in 0x1003 */
+    uint8_t  nmt_state;        /* 0 init, 4 stopped, 5 operational, 127 pre-operational */
+    uint8_t  ds402_state;      /* 0 not ready .. 7 fault, see docs/canopen/README.md */
+    uint16_t statusword;
+    uint8_t  error_register;
+    uint8_t  comm_fault;       /* 0 none, 1 heartbeat lost, 2 SYNC lost */
+} sd_node_stats_t;
+
+size_t   sd_node_size(void);
+/* node_id 1..127; cfg NULL = sd_drive_default_config(). Sends the boot-up frame
+ * and enters pre-operational. SD_ERR_PARAM for a bad node-ID or configuration. */
+sd_err_t sd_node_init(sd_node_t *n, uint8_t node_id, const sd_drive_config_t *cfg);
+/* Queue a received frame; false when the receive ring is full (frame dropped). */
+bool     sd_node_rx(sd_node_t *n, const sd_can_frame_t *f);
+void     sd_node_process(sd_node_t *n, uint32_t dt_us);
+/* Next frame to send; false when there is none. */
+bool     sd_node_tx_pop(sd_node_t *n, sd_can_frame_t *f);
+sd_drive_t *sd_node_drive(sd_node_t *n);
+uint8_t  sd_node_id(const sd_node_t *n);
+uint8_t  sd_node_nmt_state(const sd_node_t *n);
+uint16_t sd_node_statusword(const sd_node_t *n);
+void     sd_node_get_stats(const sd_node_t *n, sd_node_stats_t *s);
+
+#endif

@@ -1,0 +1,207 @@
+/* CiA 402 on the drive: state machine actions, CSP/CSV setpoints on SYNC,
+ * actual values, drive faults -> EMCY, communication-loss reaction (0x6007). */
+#include "node.h"
+
+/* Drive fault bit -> EMCY code and error-register class. */
+static const struct { uint32_t bit; uint16_t code; uint8_t cls; } fault_map[] = {
+    {SD_FAULT_OVERCURRENT,  0x2310u, CO_ER_CURRENT},   /* continuous over-current */
+    {SD_FAULT_OVERSPEED,    0x8400u, CO_ER_PROFILE},   /* velocity speed controller */
+    {SD_FAULT_STROKE_LIMIT, 0x8612u, CO_ER_PROFILE},   /* reference / software position limit */
+    {SD_FAULT_FOLLOWING,    0x8611u, CO_ER_PROFILE},   /* following error */
+    {SD_FAULT_VBUS_OVER,    0x3210u, CO_ER_VOLTAGE},   /* DC link over-voltage */
+    {SD_FAULT_VBUS_UNDER,   0x3220u, CO_ER_VOLTAGE},   /* DC link under-voltage */
+    {SD_FAULT_CONFIG,       0x6320u, CO_ER_GENERIC},   /* parameter error */
+};
+#define NFAULT (sizeof(fault_map) / sizeof(fault_map[0]))
+
+static int16_t permille(int32_t ma, uint32_t rated_ma)
+{
+    int32_t v;
+    if (rated_ma == 0u || rated_ma > 0x7FFFFFFFu) return 0;
+    v = (int32_t)(((int64_t)ma * 1000) / (int64_t)rated_ma);
+    if (v > 32767) v = 32767;
+    if (v < -32768) v = -32768;
+    return (int16_t)v;
+}
+
+void sd_node_refresh(sd_node_t *n)
+{
+    co_od_ram_t *r = &n->co.ram;
+    uint32_t newbits;
+    size_t i;
+    sd_drive_signals(&n->drive, &n->sig);
+    sd_drive_get_config(&n->drive, &n->cfg);
+    r->position_actual = n->sig.pos_act_um;
+    r->position_demand = n->sig.pos_ref_um;
+    r->velocity_actual = n->sig.vel_act_um_s;
+    r->following_error = n->sig.pos_ref_um - n->sig.pos_act_um;
+    r->motor_rated_current = n->cfg.iq_max_ma;
+    r->torque_actual = permille(n->sig.iq_ma, n->cfg.iq_max_ma);
+    r->current_actual = r->torque_actual;
+    r->dc_link_voltage = n->sig.vbus_mv > 0 ? (uint32_t)n->sig.vbus_mv : 0u;
+    r->following_time_ms = (uint16_t)(n->cfg.following_time_us / 1000u);
+    r->live_gains_kp_q16 = n->sig.kp_q16;
+    r->live_gains_ki_q16 = n->sig.ki_q16;
+    r->live_gains_kd_q16 = n->sig.kd_q16;
+    r->live_signals_iq_ma = n->sig.iq_ma;
+    r->live_signals_id_ma = n->sig.id_ma;
+    r->live_signals_speed_mrad_s = n->sig.speed_act_mrad_s;
+    r->live_signals_speed_ref_mrad_s = n->sig.speed_ref_mrad_s;
+    r->posctrl_select = n->sig.posctrl;
+    r->fault_info_faults = n->sig.faults;
+    r->fault_info_comm_fault = n->comm_fault;
+    /* New drive faults: one EMCY each. */
+    newbits = n->sig.faults & ~n->reported_faults;
+    for (i = 0; i < NFAULT; i++) {
+        if (newbits & fault_map[i].bit) {
+            r->error_code = fault_map[i].code;
+            co_emcy_raise(&n->co, fault_map[i].code, fault_map[i].cls, n->sig.faults, CO_SRC_DRIVE);
+        }
+    }
+    n->reported_faults = n->sig.faults;
+}
+
+static sd_mode_t drive_mode(int8_t mode)
+{
+    return mode == 9 ? SD_MODE_VELOCITY : SD_MODE_POSITION;
+}
+
+static void apply(sd_node_t *n, uint8_t act)
+{
+    co_od_ram_t *r = &n->co.ram;
+    if (act & DS402_ACT_DISABLE) (void)sd_drive_enable(&n->drive, false);
+    if (act & DS402_ACT_ENABLE) {
+        (void)sd_drive_set_mode(&n->drive, drive_mode(r->modes_display));
+        if (sd_drive_enable(&n->drive, true) != SD_OK) {
+            n->enable_fault = 1;          /* the drive refused: Fault (transition 13) */
+        } else {
+            /* No jump: the next CSP target starts from here unless the master sends one. */
+            r->target_position = n->sig.pos_act_um;
+            r->target_velocity = 0;
+            if (r->modes_display == 9) (void)sd_drive_set_velocity_um_s(&n->drive, 0);
+        }
+    }
+    if (act & DS402_ACT_QUICK_STOP) {
+        n->standstill_us = 0;
+        sd_drive_quick_stop(&n->drive, r->quick_stop_decel);
+    }
+    if (act & DS402_ACT_FAULT_RESET) {
+        uint32_t left = sd_drive_fault_reset(&n->drive);
+        n->enable_fault = 0;
+        n->comm_fault = 0;
+        n->reported_faults = left;
+        if (left == 0u) {
+            co_emcy_clear_all(&n->co);
+            r->error_code = 0;
+        }
+        co_ds402_fault_reset_done(&n->ds402, left != 0u);
+    }
+}
+
+static void statusword(sd_node_t *n)
+{
+    co_od_ram_t *r = &n->co.ram;
+    uint16_t sw = co_ds402_statusword(&n->ds402);
+    if (n->sig.vbus_mv >= 0 && (uint32_t)n->sig.vbus_mv >= n->cfg.vbus_min_mv) sw |= 0x0010u;  /* voltage enabled */
+    sw |= 0x0200u;                                                   /* remote: controlword in effect */
+    if (n->limit_active) sw |= 0x0800u;                              /* internal limit active */
+    if (n->ds402.state == DS402_OPERATION_ENABLED) sw |= 0x1000u;   /* CSP/CSV: drive follows the command */
+    if (n->sig.faults & SD_FAULT_FOLLOWING) sw |= 0x2000u;          /* following error */
+    r->statusword = sw;
+}
+
+void sd_node_update(sd_node_t *n)
+{
+    co_ds402_in_t in;
+    uint8_t before, act, guard = 4;
+    if (n->in_update) return;
+    n->in_update = 1;
+    do {                                   /* chained transitions (3 then 4) settle at once */
+        before = n->ds402.state;
+        in.controlword = n->co.ram.controlword;
+        in.quick_stop_option = n->qs_comm ? (int16_t)2 : n->co.ram.quick_stop_option;
+        in.fault = n->sig.faults != 0u || n->comm_fault || n->enable_fault;
+        in.standstill = n->standstill_us >= SD_NODE_STANDSTILL_US;
+        act = co_ds402_step(&n->ds402, &in);
+        if (n->ds402.state == DS402_FAULT_REACTION_ACTIVE && before != DS402_FAULT_REACTION_ACTIVE) {
+            n->co.ram.fault_info_faults_at_trip = n->sig.faults;
+            n->co.ram.fault_info_trip_count++;
+        }
+        apply(n, act);
+        if (n->ds402.state != DS402_QUICK_STOP_ACTIVE) n->qs_comm = 0;
+        sd_drive_signals(&n->drive, &n->sig);
+    } while (n->ds402.state != before && --guard);
+    statusword(n);
+    n->in_update = 0;
+}
+
+/* Interpolation period from 0x60C2, else 0x1006, else the measured SYNC interval. */
+static uint32_t interp_us(const sd_node_t *n, uint32_t measured_us)
+{
+    static const uint32_t scale[6] = {1u, 10u, 100u, 1000u, 10000u, 100000u};  /* 10^-6 .. 10^-1 s */
+    const co_od_ram_t *r = &n->co.ram;
+    int8_t ix = r->interp_period_index;
+    if (r->interp_period_value != 0u && ix >= -6 && ix <= -1)
+        return r->interp_period_value * scale[ix + 6];
+    if (r->comm_cycle_us != 0u) return r->comm_cycle_us;
+    return measured_us > 1000000u ? 0u : measured_us;
+}
+
+void sd_node_on_sync(void *ctx, uint32_t period_us)
+{
+    sd_node_t *n = (sd_node_t *)ctx;
+    co_od_ram_t *r = &n->co.ram;
+    sd_node_update(n);
+    if (n->ds402.state == DS402_OPERATION_ENABLED) {
+        if (r->modes_display == 8) {
+            int32_t t = r->target_position;
+            n->limit_active = 0;
+            if (t > n->cfg.stroke_max_um) { t = n->cfg.stroke_max_um; n->limit_active = 1; }
+            if (t < n->cfg.stroke_min_um) { t = n->cfg.stroke_min_um; n->limit_active = 1; }
+            (void)sd_drive_set_position_um(&n->drive, t, r->velocity_offset, interp_us(n, period_us));
+        } else if (r->modes_display == 9) {
+            (void)sd_drive_set_velocity_um_s(&n->drive, r->target_velocity);
+        }
+    }
+    sd_node_refresh(n);
+    statusword(n);
+}
+
+/* 0x6007 reaction, only while the drive is in Operation Enabled. */
+static void comm_reaction(sd_node_t *n, uint8_t source)
+{
+    co_od_ram_t *r = &n->co.ram;
+    if (n->ds402.state != DS402_OPERATION_ENABLED) return;
+    switch (r->abort_conn_option) {
+    case 1:
+        n->comm_fault = source;
+        break;
+    case 2:
+        co_ds402_force(&n->ds402, DS402_SWITCH_ON_DISABLED);
+        (void)sd_drive_enable(&n->drive, false);
+        break;
+    case 3:
+        co_ds402_force(&n->ds402, DS402_QUICK_STOP_ACTIVE);
+        n->qs_comm = 1;
+        n->standstill_us = 0;
+        sd_drive_quick_stop(&n->drive, r->quick_stop_decel);
+        break;
+    default:
+        break;
+    }
+    r->fault_info_comm_fault = source;
+    sd_node_update(n);
+}
+
+void sd_node_on_comm_loss(void *ctx, uint8_t source)
+{
+    comm_reaction((sd_node_t *)ctx, source);
+}
+
+void sd_node_on_nmt(void *ctx, uint8_t from, uint8_t to)
+{
+    sd_node_t *n = (sd_node_t *)ctx;
+    /* Leaving operational with the power stage on counts as losing the master. */
+    if (from == CO_NMT_OPERATIONAL && to != CO_NMT_OPERATIONAL && n->node_id != 0u)
+        comm_reaction(n, CO_SRC_HEARTBEAT);
+}

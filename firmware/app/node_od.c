@@ -1,0 +1,148 @@
+/* Application side of the object dictionary: validation and effects of writes
+ * to the profile (0x6000+) and manufacturer (0x2000+) objects, the drive
+ * configuration objects, the program-download domain and NMT resets. */
+#include "node.h"
+
+static uint32_t value_of(const co_od_entry_t *e, const uint8_t *val, uint32_t len)
+{
+    uint32_t v = 0, i;
+    for (i = 0; i < len && i < 4u; i++) v |= (uint32_t)val[i] << (8u * i);
+    if (e->type == CO_T_I8) v = (uint32_t)(int32_t)(int8_t)(uint8_t)v;
+    if (e->type == CO_T_I16) v = (uint32_t)(int32_t)(int16_t)(uint16_t)v;
+    return v;
+}
+
+static uint32_t configure(sd_node_t *n, const sd_drive_config_t *c)
+{
+    sd_err_t err;
+    if (n->sig.enabled) return CO_AB_STATE;         /* the core takes new parameters only while disabled */
+    err = sd_drive_configure(&n->drive, c);
+    if (err == SD_ERR_STATE) return CO_AB_STATE;
+    if (err != SD_OK) return CO_AB_VALUE;
+    n->cfg = *c;
+    return CO_AB_NONE;
+}
+
+uint32_t sd_node_od_check(void *ctx, const co_od_entry_t *e, const uint8_t *val, uint32_t len)
+{
+    sd_node_t *n = (sd_node_t *)ctx;
+    sd_drive_config_t c;
+    uint32_t v = value_of(e, val, len);
+    int32_t s = (int32_t)v;
+    if (e->store == CO_S_CFG) {
+        c = n->cfg;
+        co_od_put_at(&c, e, val, len);
+        return configure(n, &c);
+    }
+    switch (e->index) {
+    case 0x6060u:
+        return (s == 8 || s == 9) ? CO_AB_NONE : CO_AB_VALUE;
+    case 0x605Au:
+        return (s == 0 || s == 1 || s == 2 || s == 5 || s == 6) ? CO_AB_NONE : CO_AB_VALUE;
+    case 0x607Au:
+        if (s > n->cfg.stroke_max_um) return CO_AB_VALUE_HIGH;
+        if (s < n->cfg.stroke_min_um) return CO_AB_VALUE_LOW;
+        return CO_AB_NONE;
+    case 0x6066u:
+        c = n->cfg;
+        c.following_time_us = v * 1000u;
+        return configure(n, &c);
+    case 0x2000u:
+        return sd_drive_set_posctrl(&n->drive, (sd_posctrl_t)v) == SD_OK ? CO_AB_NONE : CO_AB_STATE;
+    default:
+        return CO_AB_NONE;
+    }
+}
+
+void sd_node_od_written(void *ctx, const co_od_entry_t *e)
+{
+    sd_node_t *n = (sd_node_t *)ctx;
+    co_od_ram_t *r = &n->co.ram;
+    switch (e->index) {
+    case 0x6040u:
+        sd_node_update(n);
+        break;
+    case 0x6060u:
+        if (r->modes_of_operation != 8 && r->modes_of_operation != 9) break;   /* RPDO: unsupported ignored */
+        if (r->modes_of_operation == r->modes_display) break;
+        r->modes_display = r->modes_of_operation;
+        if (sd_drive_set_mode(&n->drive, r->modes_display == 9 ? SD_MODE_VELOCITY : SD_MODE_POSITION) == SD_OK
+            && n->sig.enabled) {
+            /* Bumpless: hold where we are in the new mode. */
+            r->target_position = n->sig.pos_act_um;
+            r->target_velocity = 0;
+            if (r->modes_display == 9) (void)sd_drive_set_velocity_um_s(&n->drive, 0);
+            else (void)sd_drive_set_position_um(&n->drive, n->sig.pos_act_um, 0, 0);
+        }
+        break;
+    case 0x60FFu:
+        if (n->ds402.state == DS402_OPERATION_ENABLED && r->modes_display == 9)
+            (void)sd_drive_set_velocity_um_s(&n->drive, r->target_velocity);
+        break;
+    default:
+        break;
+    }
+}
+
+static uint32_t crc32_update(uint32_t crc, const uint8_t *p, uint32_t len)
+{
+    uint32_t i;
+    uint8_t b;
+    for (i = 0; i < len; i++) {
+        crc ^= p[i];
+        for (b = 0; b < 8u; b++) crc = (crc & 1u) ? (crc >> 1) ^ 0xEDB88320u : crc >> 1;
+    }
+    return crc;
+}
+
+/* 0x1F50:1: the image is checked (length, CRC-32) and its figures published in
+ * 0x2F00; only while the power stage is off. Storing it in a flash slot is the
+ * target port's job (not wired here: the port struct has no update-slot API). */
+uint32_t sd_node_od_domain(void *ctx, const co_od_entry_t *e, uint8_t phase, uint32_t offset,
+                           const uint8_t *data, uint32_t len)
+{
+    sd_node_t *n = (sd_node_t *)ctx;
+    (void)e;
+    switch (phase) {
+    case CO_DOM_BEGIN:
+        if (n->sig.enabled) return CO_AB_STATE;
+        if (len > SD_NODE_PROG_MAX_BYTES) return CO_AB_LEN_HIGH;
+        n->prog_crc = 0xFFFFFFFFu;
+        n->prog_bytes = 0;
+        return CO_AB_NONE;
+    case CO_DOM_DATA:
+        if (offset != n->prog_bytes) return CO_AB_GENERAL;
+        if (n->prog_bytes + len > SD_NODE_PROG_MAX_BYTES) return CO_AB_LEN_HIGH;
+        n->prog_crc = crc32_update(n->prog_crc, data, len);
+        n->prog_bytes += len;
+        return CO_AB_NONE;
+    case CO_DOM_END:
+        if (n->prog_bytes == 0u) return CO_AB_GENERAL;   /* nothing to program */
+        n->co.ram.program_status_bytes = n->prog_bytes;
+        n->co.ram.program_status_crc32 = ~n->prog_crc;
+        return CO_AB_NONE;
+    default:                                   /* aborted: the status keeps the last good image */
+        n->prog_bytes = 0;
+        return CO_AB_NONE;
+    }
+}
+
+void sd_node_on_reset(void *ctx, uint8_t what)
+{
+    sd_node_t *n = (sd_node_t *)ctx;
+    if (what != CO_RESET_NODE) return;
+    /* Reset application: power stage off, boot configuration, state machine from the start. */
+    (void)sd_drive_enable(&n->drive, false);
+    (void)sd_drive_configure(&n->drive, &n->cfg_boot);
+    (void)sd_drive_set_mode(&n->drive, SD_MODE_POSITION);
+    (void)sd_drive_set_posctrl(&n->drive, (sd_posctrl_t)n->cfg_boot.posctrl);
+    n->cfg = n->cfg_boot;
+    n->comm_fault = 0;
+    n->enable_fault = 0;
+    n->limit_active = 0;
+    n->qs_comm = 0;
+    n->reported_faults = 0;                    /* latched faults are signalled again */
+    co_ds402_init(&n->ds402);
+    sd_node_refresh(n);
+    sd_node_update(n);
+}

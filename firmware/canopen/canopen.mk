@@ -1,0 +1,95 @@
+# CANopen stack (firmware/canopen): portable CiA 301/402, no heap, no globals,
+# no floating point. The object dictionary source is firmware/canopen/od/objects.od;
+# tools/odgen/odgen.py generates the C table, the EDS, the DBC and the object table.
+CO_DIR  := firmware/canopen
+CO_SRCS := $(CO_DIR)/od.c $(CO_DIR)/co.c $(CO_DIR)/nmt.c $(CO_DIR)/hb.c $(CO_DIR)/sdo.c \
+           $(CO_DIR)/sync.c $(CO_DIR)/pdo.c $(CO_DIR)/emcy.c $(CO_DIR)/ds402.c $(CO_DIR)/gen/co_od_gen.c
+CO_HOST_SRCS := $(sort $(wildcard firmware/port/host/node_*.c))
+CO_HDRS := $(wildcard $(CO_DIR)/*.h $(CO_DIR)/gen/*.h firmware/app/*.h)
+CO_INC  := -Ifirmware/core -Ifirmware/canopen -Ifirmware/app -Ifirmware/port/host
+
+CO_OD_SRC  := $(CO_DIR)/od/objects.od
+CO_ODGEN   := python3 tools/odgen/odgen.py
+CO_GEN_OUT := $(CO_DIR)/gen/co_od_gen.h $(CO_DIR)/gen/co_od_gen.c docs/canopen/stilldeck.eds \
+              docs/canopen/stilldeck.dbc docs/canopen/objects.md
+
+.PHONY: gen-canopen check-gen-canopen test-unit-canopen test-fuzz-canopen fuzz-canopen size-canopen
+
+gen-canopen:
+	$(CO_ODGEN) --src $(CO_OD_SRC) --out .
+
+# Regenerate into a temp dir and diff against the committed files.
+check-gen-canopen:
+	@tmp=$$(mktemp -d); trap 'rm -rf $$tmp' EXIT; \
+	$(CO_ODGEN) --src $(CO_OD_SRC) --out $$tmp || exit 1; st=0; \
+	for f in $(CO_GEN_OUT); do diff -q $$f $$tmp/$$f >/dev/null 2>&1 || { echo "check-gen-canopen: $$f drifted from $(CO_OD_SRC) (run make gen)"; diff -u $$f $$tmp/$$f | head -20; st=1; }; done; \
+	[ $$st = 0 ] && echo "check-gen-canopen: generated files match $(CO_OD_SRC)"; exit $$st
+
+# ---- Unity tests at frame level (host, -Wall -Wextra -Werror, ASan/UBSan) ------
+CO_TEST_DIR  := tests/unit/canopen
+CO_TEST_SRCS := $(sort $(wildcard $(CO_TEST_DIR)/test_*.c))
+CO_TEST_BINS := $(patsubst $(CO_TEST_DIR)/%.c,$(BUILD)/test/canopen/%,$(CO_TEST_SRCS))
+CO_FW_SRCS    = $(CORE_SRCS) $(CO_SRCS) $(APP_SRCS)
+
+# The Unity copy vendored by Debian's cjson includes "../examples/unity_config.h";
+# an empty one under build/ satisfies it without touching the fetched files.
+CO_UNITY_CFG := $(BUILD)/test/canopen/unitycfg/examples/unity_config.h
+$(CO_UNITY_CFG):
+	@mkdir -p $(dir $@) $(BUILD)/test/canopen/unitycfg/inc && : > $@
+
+$(BUILD)/test/canopen/%: $(CO_TEST_DIR)/%.c $(CO_TEST_DIR)/co_test.h $(CO_FW_SRCS) $(CO_HDRS) $(CORE_HDRS) $(UNITY_DIR)/unity.c $(CO_UNITY_CFG)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CSTD) $(WARN) $(SAN) -g -O1 $(CO_INC) -I$(UNITY_DIR) -I$(BUILD)/test/canopen/unitycfg/inc -I$(CO_TEST_DIR) \
+	  -o $@ $< $(CO_FW_SRCS) $(UNITY_DIR)/unity.c -lm
+
+test-unit-canopen: $(CO_TEST_BINS)
+	@set -e; for t in $(CO_TEST_BINS); do echo "== $$t"; $$t; done
+
+# ---- libFuzzer: arbitrary frame sequences (and drive ticks) into a node --------
+CO_FUZZ_CC    ?= clang-14
+CO_FUZZ_BIN   := $(BUILD)/fuzz/canopen/fuzz_node
+CO_FUZZ_SEEDS := $(BUILD)/fuzz/canopen/seeds
+CO_FUZZ_CORPUS := $(BUILD)/fuzz/canopen/corpus
+CO_FUZZ_SHORT ?= 20
+CO_FUZZ_LONG  ?= 600
+
+$(CO_FUZZ_BIN): tests/fuzz/fuzz_node.c $(CO_FW_SRCS) $(CO_HDRS) $(CORE_HDRS)
+	@mkdir -p $(dir $@)
+	$(CO_FUZZ_CC) $(CSTD) $(WARN) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	  $(CO_INC) -o $@ tests/fuzz/fuzz_node.c $(CO_FW_SRCS) -lm
+
+$(CO_FUZZ_SEEDS)/.stamp: tests/fuzz/make_seeds.py
+	@rm -rf $(CO_FUZZ_SEEDS) && mkdir -p $(CO_FUZZ_SEEDS)
+	@python3 tests/fuzz/make_seeds.py $(CO_FUZZ_SEEDS)
+	@touch $@
+
+# Fixed seeds, fixed libFuzzer seed, fresh corpus each time: deterministic start.
+define CO_FUZZ_RUN
+	@rm -rf $(CO_FUZZ_CORPUS) && mkdir -p $(CO_FUZZ_CORPUS)
+	@cd $(BUILD)/fuzz/canopen && ./fuzz_node -seed=1 -max_total_time=$(1) -max_len=1200 -print_final_stats=1 \
+	  -artifact_prefix=crash- corpus seeds 2>&1 | tee fuzz-$(1).log | grep -E '^(stat::number_of_executed_units|stat::new_units_added|==[0-9]+==ERROR|SUMMARY)' ; \
+	  st=$${PIPESTATUS[0]}; n=$$(ls crash-* 2>/dev/null | wc -l); \
+	  echo "fuzz-canopen: $(1) s, crashes: $$n (log $(BUILD)/fuzz/canopen/fuzz-$(1).log)"; [ $$st = 0 ] && [ $$n = 0 ]
+endef
+
+test-fuzz-canopen: $(CO_FUZZ_BIN) $(CO_FUZZ_SEEDS)/.stamp
+	$(call CO_FUZZ_RUN,$(CO_FUZZ_SHORT))
+
+fuzz-canopen: $(CO_FUZZ_BIN) $(CO_FUZZ_SEEDS)/.stamp
+	$(call CO_FUZZ_RUN,$(CO_FUZZ_LONG))
+
+# ---- Cortex-M4 code size of the CANopen part ($(CO_SRCS)) and of the node glue --
+CO_ARM_FLAGS := $(CSTD) $(WARN) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft -Os -ffunction-sections -fdata-sections
+size-canopen: $(STAMP_APT)
+	@mkdir -p $(BUILD)/target/canopen-size && rm -f $(BUILD)/target/canopen-size/*.o
+	@set -e; for s in $(CO_SRCS) $(APP_SRCS); do \
+	  arm-none-eabi-gcc $(CO_ARM_FLAGS) $(CO_INC) -c $$s -o $(BUILD)/target/canopen-size/$$(basename $$s .c).o; done
+	@cd $(BUILD)/target/canopen-size && echo "CANopen stack (CO_SRCS):" && \
+	  arm-none-eabi-size -t $(foreach s,$(CO_SRCS),$(notdir $(s:.c=.o))) | tail -n +1 && \
+	  echo "node glue (APP_SRCS):" && arm-none-eabi-size -t $(foreach s,$(APP_SRCS),$(notdir $(s:.c=.o)))
+
+GEN_TARGETS       += gen-canopen
+CHECK_GEN_TARGETS += check-gen-canopen
+TEST_C_TARGETS    += test-unit-canopen test-fuzz-canopen
+FUZZ_TARGETS      += fuzz-canopen
+BENCH_TARGET_TARGETS += size-canopen

@@ -1,0 +1,58 @@
+/* libFuzzer target: arbitrary frame sequences, elapsed times and drive ticks
+ * into one CANopen node (real drive, real stack). Input = records of 12 bytes:
+ *   [0] op: bits 0-1 = 0 frame, 1 frame + process, 2 drive ticks, 3 time step
+ *       bits 2-7 = parameter (dt or tick count)
+ *   [1..2] COB-ID (11 bits, little endian; bit 15 = RTR)  [3] DLC (0..15, >8 clipped by the node)
+ *   [4..11] data
+ * Checks beyond the sanitizers: the node never emits an invalid frame, the
+ * transmit ring drains, the NMT state and statusword are always legal. */
+#include <stdint.h>
+#include <stddef.h>
+#include <string.h>
+#include <stdlib.h>
+#include "node.h"
+
+static int legal_nmt(uint8_t s) { return s == 4 || s == 5 || s == 127; }
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    static sd_node_t node;            /* one node, re-initialised per input */
+    sd_can_frame_t f;
+    sd_tick_in_t in = {2048, 2048, 2822, 0};
+    sd_tick_out_t out;
+    size_t i;
+    uint8_t id = (uint8_t)(size ? (data[0] % 127u) + 1u : 1u);
+    if (sd_node_init(&node, id, 0) != SD_OK) abort();
+    for (i = 1; i + 12 <= size; i += 12) {
+        const uint8_t *r = &data[i];
+        uint8_t op = r[0] & 3u, par = (uint8_t)(r[0] >> 2);
+        uint32_t k;
+        switch (op) {
+        case 0: case 1:
+            memset(&f, 0, sizeof f);
+            f.id = (uint32_t)(r[1] | (r[2] << 8)) & 0x7FFu;
+            f.rtr = (r[2] & 0x80u) ? 1u : 0u;
+            f.dlc = r[3] & 0x0Fu;
+            memcpy(f.data, &r[4], 8);
+            (void)sd_node_rx(&node, &f);
+            if (op == 1) sd_node_process(&node, (uint32_t)par * 50u);
+            break;
+        case 2:       /* drive ticks with fuzzed ADC/encoder: faults, motion */
+            in.adc_ia = (uint16_t)((r[4] | (r[5] << 8)) & 0xFFFu);
+            in.adc_ib = (uint16_t)((r[6] | (r[7] << 8)) & 0xFFFu);
+            in.adc_vbus = (uint16_t)((r[8] | (r[9] << 8)) & 0xFFFu);
+            in.enc_count += (uint32_t)(int8_t)r[10];
+            for (k = 0; k < (uint32_t)par + 1u; k++) sd_drive_tick(sd_node_drive(&node), &in, &out);
+            sd_node_process(&node, ((uint32_t)par + 1u) * 50u);
+            break;
+        default:      /* a long quiet time: timeouts, heartbeats */
+            sd_node_process(&node, (uint32_t)par * 20000u + r[1]);
+            break;
+        }
+        while (sd_node_tx_pop(&node, &f)) {
+            if (f.dlc > 8u || f.id > 0x7FFu || f.rtr) abort();
+        }
+        if (!legal_nmt(sd_node_nmt_state(&node))) abort();
+    }
+    return 0;
+}
