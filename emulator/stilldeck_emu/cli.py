@@ -1,7 +1,272 @@
-"""stilldeck-emu command line (placeholder until the emulator lands)."""
+"""stilldeck-emu: run the HIL emulator, compare controllers, solve the IK.
+
+    stilldeck-emu run --scenario NAME --controller {pid,bppid} [--duration S] [--seed N]
+                      [--out DIR] [--json] [--hs M] [--tp S] [--heading DEG] [--speed M/S]
+    stilldeck-emu compare [--duration S]
+    stilldeck-emu ik --pose x,y,z,roll,pitch,yaw [--json]     (mm and degrees)
+
+The CAN parts (serve, --via-can) come from stilldeck_emu.can_cli when it imports.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
 import sys
+from pathlib import Path
+
+PROG = "stilldeck-emu"
+
+try:                                    # the CAN engineer's module; optional
+    from . import can_cli as _can_cli
+except Exception:                       # noqa: BLE001 - missing or broken: no CAN options
+    _can_cli = None
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def _positive_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("not a number: %r" % text) from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError("must be a positive number of seconds, got %r" % text)
+    return v
+
+
+def _seed(text):
+    try:
+        v = int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError("not an integer: %r" % text) from None
+    if v < 0 or v > 0xFFFFFFFF:
+        raise argparse.ArgumentTypeError("must be in 0..4294967295, got %r" % text)
+    return v
+
+
+def _finite(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("not a number: %r" % text) from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError("must be finite, got %r" % text)
+    return v
+
+
+def _pose(text):
+    parts = text.split(",")
+    if len(parts) != 6:
+        raise argparse.ArgumentTypeError(
+            "expected six comma-separated numbers x,y,z,roll,pitch,yaw (mm, deg), got %r" % text)
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError("not a number in --pose %r" % text) from None
+    if not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError("--pose values must be finite, got %r" % text)
+    return vals
+
+
+def _scenario_names():
+    try:
+        from .scenarios import SCENARIOS
+        return SCENARIOS
+    except ImportError:
+        return ("regular", "irregular", "regular-noise", "irregular-noise")
+
+
+# ---- sub-commands ------------------------------------------------------------
+
+def _make_scenario(args, name=None):
+    from .scenarios import make_scenario
+    kw = {}
+    for opt, key in (("hs", "hs"), ("tp", "tp"), ("heading", "heading_deg"), ("speed", "speed_mps")):
+        v = getattr(args, opt, None)
+        if v is not None:
+            kw[key] = v
+    try:
+        return make_scenario(name or args.scenario, seed=args.seed, sensor=getattr(args, "sensor", "ideal"), **kw)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+
+
+def _sim_config(args):
+    from .sim import SimConfig
+    cfg = SimConfig()
+    if getattr(args, "vbus", None) is not None:
+        cfg.vbus_v = args.vbus
+    return cfg
+
+
+def run_direct(args, scenario_name=None, controller=None, progress=None):
+    """One run by direct calls; returns the RunResult."""
+    from .sim import Simulation
+    scen = _make_scenario(args, scenario_name)
+    sim = Simulation(scen, controller or args.controller, seed=args.seed, config=_sim_config(args))
+    return sim.run(args.duration, progress=progress)
+
+
+def cmd_run(args):
+    if getattr(args, "via_can", False):
+        if args.out:
+            raise CliError("--out is not available with --via-can")
+        d = _can_cli.run_via_can(args)
+        _print_run(d, args.json)
+        return 0
+    res = run_direct(args, progress=None if not args.json else None)
+    d = res.to_json()
+    if args.out:
+        from . import report
+        report.write_run(res, Path(args.out), _make_scenario(args))
+    _print_run(d, args.json)
+    return 0
+
+
+def _print_run(d, as_json):
+    if as_json:
+        print(json.dumps(d))
+        return
+    print("%s / %s, seed %d, %.1f s simulated in %.1f s (realtime x%.1f)" % (
+        d["scenario"], d["controller"], d["seed"], d["duration_s"], d["wall_s"], d["realtime_factor"]))
+    print("%-10s %12s %12s %12s" % ("", "heave mm", "roll deg", "pitch deg"))
+    for key, label in (("rmse", "RMSE"), ("max_abs", "max |err|"), ("uncompensated_rmse", "uncomp RMSE")):
+        m = d[key]
+        print("%-10s %12.4g %12.4g %12.4g" % (label, m["heave_mm"], m["roll_deg"], m["pitch_deg"]))
+    for k in ("bus_load", "latency_ms"):
+        if k in d:
+            print("%s: %s" % (k, d[k]))
+
+
+def cmd_compare(args):
+    from . import report
+    cases = _scenario_names()
+    results = {}
+    for case in cases:
+        for ctl in ("pid", "bppid"):
+            print("running %s / %s (%.0f s) ..." % (case, ctl, args.duration), file=sys.stderr)
+            if getattr(args, "via_can", False):
+                ns = argparse.Namespace(**vars(args))
+                ns.scenario, ns.controller, ns.json, ns.out = case, ctl, True, None
+                results[(case, ctl)] = _can_cli.run_via_can(ns)
+            else:
+                results[(case, ctl)] = run_direct(args, case, ctl)
+    table = report.compare_table(results)
+    print(table)
+    if not args.no_write:
+        path = report.write_results(results, Path(args.results), args)
+        print("wrote %s" % path, file=sys.stderr)
+    return 0
+
+
+def cmd_ik(args):
+    import numpy as np
+    from . import stewart
+    x, y, z, r, p, yw = args.pose
+    pose = np.array([x / 1e3, y / 1e3, z / 1e3, math.radians(r), math.radians(p), math.radians(yw)])
+    legs = stewart.inverse_kinematics(pose)
+    try:
+        stewart.check_stroke(legs)
+    except stewart.StrokeError as e:
+        raise CliError("pose unreachable: %s" % e) from None
+    mm = [round(float(v) * 1e3, 4) for v in legs]
+    if args.json:
+        print(json.dumps({"pose": args.pose, "leg_lengths_mm": mm,
+                          "stroke_mm": [round(v - stewart.LEG_NEUTRAL_M * 1e3, 4) for v in mm]}))
+    else:
+        for i, v in enumerate(mm, 1):
+            print("leg %d: %9.3f mm  (stroke %+8.3f mm)" % (i, v, v - stewart.LEG_NEUTRAL_M * 1e3))
+    return 0
+
+
+# ---- parser ------------------------------------------------------------------
+
+def _add_sea(p):
+    g = p.add_argument_group("sea overrides (irregular cases)")
+    g.add_argument("--hs", type=_finite, metavar="M", help="significant wave height, m (default 2.5)")
+    g.add_argument("--tp", type=_finite, metavar="S", help="peak period, s (default: the scenario's)")
+    g.add_argument("--heading", type=_finite, metavar="DEG", help="encounter angle, deg (default 30)")
+    g.add_argument("--speed", type=_finite, metavar="M/S", help="ship speed, m/s (default 0)")
+
+
+def _add_common(p):
+    p.add_argument("--seed", type=_seed, default=0, help="random seed (waves, noise, BP weights); default 0")
+    p.add_argument("--sensor", choices=("ideal", "mru"), default="ideal",
+                   help="motion sensor model (default ideal, as in the paper)")
+    p.add_argument("--vbus", type=_positive_float, metavar="V", default=None,
+                   help="DC-bus voltage of the drives, V (default 310)")
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog=PROG, description="StillDeck hardware-in-the-loop emulator: "
+                                 "six firmware drives, PMSM cylinders, Stewart platform, ship motion.")
+    sub = ap.add_subparsers(dest="cmd", metavar="COMMAND")
+    sub.required = True
+
+    run = sub.add_parser("run", help="run one scenario with one controller",
+                         description="Run one scenario with one position controller and print the "
+                         "residual motion of the top platform (RMSE, max |error|, eq. 44).")
+    run.add_argument("--scenario", required=True, choices=_scenario_names(), metavar="NAME",
+                     help="one of: %s" % ", ".join(_scenario_names()))
+    run.add_argument("--controller", required=True, choices=("pid", "bppid"), help="position-loop controller")
+    run.add_argument("--duration", type=_positive_float, default=30.0, metavar="S",
+                     help="simulated time, s (default 30)")
+    run.add_argument("--out", metavar="DIR", help="write timeseries.csv and PNG plots into DIR")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_common(run)
+    _add_sea(run)
+    run.set_defaults(func=cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="4 cases x PID/BP-PID table beside the paper's",
+                          description="Run the four cases with both controllers, print the RMSE table "
+                          "beside the paper's (section 4) and write it with plots to docs/results.md.")
+    cmp_.add_argument("--duration", type=_positive_float, default=30.0, metavar="S",
+                      help="simulated time per run, s (default 30)")
+    from .report import DEFAULT_RESULTS
+    cmp_.add_argument("--results", default=str(DEFAULT_RESULTS), metavar="PATH",
+                      help="markdown file to write; plots go to <dir>/results/ (default %(default)s)")
+    cmp_.add_argument("--no-write", action="store_true", help="print the table only")
+    _add_common(cmp_)
+    _add_sea(cmp_)
+    cmp_.set_defaults(func=cmd_compare)
+
+    ik = sub.add_parser("ik", help="leg lengths for a top-platform pose",
+                        description="Inverse kinematics (eq. 2): six leg lengths in mm, leg order 1..6, "
+                        "for a pose relative to neutral in the base frame.")
+    ik.add_argument("--pose", required=True, type=_pose, metavar="x,y,z,roll,pitch,yaw",
+                    help="mm and degrees from neutral, e.g. 0,0,20,1,0,0 (use --pose=-5,... for a leading minus)")
+    ik.add_argument("--json", action="store_true", help="print JSON {leg_lengths_mm: [...]}")
+    ik.set_defaults(func=cmd_ik)
+
+    if _can_cli is not None:
+        _can_cli.register(sub)
+        _can_cli.add_via_can_option(run)
+        _can_cli.add_via_can_option(cmp_)
+    return ap
 
 
 def main(argv=None):
-    print("stilldeck-emu: not built yet", file=sys.stderr)
-    return 2
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except CliError as e:
+        print("%s: error: %s" % (PROG, e), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("%s: interrupted" % PROG, file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - one clear line instead of a traceback
+        from .kernel import KernelMissing
+        name = type(e).__name__
+        if isinstance(e, (KernelMissing, FileNotFoundError, OSError, RuntimeError, ValueError)):
+            print("%s: error: %s" % (PROG, e), file=sys.stderr)
+            return 1
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

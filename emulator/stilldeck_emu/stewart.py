@@ -29,6 +29,7 @@ compiled kernel (emulator/kernel/hil.c) implements the same equations.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,8 +160,50 @@ def compensating_pose(heave_m, roll_rad, pitch_rad):
 
 
 def compensating_leg_lengths(heave_m, roll_rad, pitch_rad):
-    """Leg lengths [m] that cancel the given deck motion (see compensating_pose)."""
-    return inverse_kinematics(compensating_pose(heave_m, roll_rad, pitch_rad))
+    """Leg lengths [m] that cancel the given deck motion (vectorised).
+
+    Same as inverse_kinematics(compensating_pose(...)) (lengths do not depend
+    on the frame), computed directly in the inertial frame: the top joints stay
+    at (0, 0, HOME) + t_i, the base joints move to (0, 0, heave) + R_b b_i."""
+    h = np.asarray(heave_m, float)
+    ca, sa = np.cos(roll_rad), np.sin(roll_rad)
+    cb, sb = np.cos(pitch_rad), np.sin(pitch_rad)
+    bx, by = BASE_JOINTS[:, 0], BASE_JOINTS[:, 1]
+    h, ca, sa, cb, sb = (np.asarray(v, float)[..., None] for v in (h, ca, sa, cb, sb))
+    # R_b = Ry(pitch) Rx(roll) applied to (bx, by, 0)
+    rx = cb * bx + sb * sa * by
+    ry = ca * by
+    rz = -sb * bx + cb * sa * by
+    dx = TOP_JOINTS[:, 0] - rx
+    dy = TOP_JOINTS[:, 1] - ry
+    dz = HOME_HEIGHT_M - h - rz
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+_BJ = [(float(b[0]), float(b[1])) for b in BASE_JOINTS]
+_TJ = [(float(t[0]), float(t[1])) for t in TOP_JOINTS]
+
+
+def compensating_legs_and_rates(heave_m, roll_rad, pitch_rad, heave_v, roll_v, pitch_v):
+    """Scalar fast path for the setpoint loop: (lengths, rates) as two 6-lists [m, m/s]
+    of the legs that cancel the deck motion (heave, roll, pitch) and its rates.
+    Same geometry as compensating_leg_lengths; rates l_dot = d . d_dot / l."""
+    ca, sa = math.cos(roll_rad), math.sin(roll_rad)
+    cb, sb = math.cos(pitch_rad), math.sin(pitch_rad)
+    rd, pd = roll_v, pitch_v
+    lengths, rates = [], []
+    for (bx, by), (tx, ty) in zip(_BJ, _TJ):
+        rx = cb * bx + sb * sa * by
+        ry = ca * by
+        rz = -sb * bx + cb * sa * by
+        drx = -sb * pd * bx + (cb * pd * sa + sb * ca * rd) * by
+        dry = -sa * rd * by
+        drz = -cb * pd * bx + (-sb * pd * sa + cb * ca * rd) * by
+        dx, dy, dz = tx - rx, ty - ry, HOME_HEIGHT_M - heave_m - rz
+        l = math.sqrt(dx * dx + dy * dy + dz * dz)
+        lengths.append(l)
+        rates.append((dx * -drx + dy * -dry + dz * (-heave_v - drz)) / l)
+    return lengths, rates
 
 
 def stroke_um(lengths):
@@ -309,14 +352,15 @@ class PlatformDynamics:
         self.leg_force = np.asarray(tau_nm) / self.k - self.mr * ldd
         return a, l, ld, ldd
 
-    def step(self, base: BaseState, tau_nm, dt):
-        """Semi-implicit Euler step of dt seconds; returns (l, l_dot) after the step."""
+    def step(self, base: BaseState, tau_nm, dt, base_end: BaseState | None = None):
+        """Semi-implicit Euler step of dt seconds (accelerations with the base at the
+        start); returns (l, l_dot) after the step with the base at its end."""
         a, _, _, _ = self.accel(base, tau_nm)
         self.twist = self.twist + a * dt
         self.pose[:3] = self.pose[:3] + self.twist[:3] * dt
         e = euler_rate_matrix(*self.pose[3:])
         self.pose[3:] = self.pose[3:] + np.linalg.solve(e, self.twist[3:]) * dt
-        return self.legs(base)[:2]
+        return self.legs(base_end or base)[:2]
 
     def set_from_legs(self, lengths, base: BaseState, leg_rates=None):
         """Put the top where the legs and the base put it (FK in the base frame)."""

@@ -1,0 +1,38 @@
+# Emulator fragment (emulator engineer): the compiled HIL kernel, the
+# realtime-factor benchmark and the demo comparison.
+#
+#   $(BUILD)/host/libstilldeck_hil.so   20 kHz path (motor, inverter, ADC,
+#       encoder, platform dynamics, sd_drive_tick for six legs), linked
+#       against the firmware host library; loaded by stilldeck_emu/kernel.py.
+
+EMU_HIL_LIB     := $(BUILD)/host/libstilldeck_hil.so
+EMU_FW_LIB      := $(BUILD)/host/libstilldeck_fw.so
+EMU_KERNEL_SRCS := emulator/kernel/hil.c
+EMU_KERNEL_HDRS := emulator/kernel/hil.h firmware/core/drive_api.h
+# Demo comparison length per case (8 runs); keeps `make demo` within ~10 min here.
+EMU_DEMO_DURATION ?= 30
+EMU_BENCH_DURATION ?= 10
+
+$(EMU_HIL_LIB): $(EMU_KERNEL_SRCS) $(EMU_KERNEL_HDRS) $(EMU_FW_LIB)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CSTD) $(WARN) -O2 -fno-math-errno -fPIC -shared -Iemulator/kernel -Ifirmware/core \
+	  $(EMU_KERNEL_SRCS) -o $@ -L$(BUILD)/host -lstilldeck_fw -Wl,-rpath,'$$ORIGIN' -lm
+
+.PHONY: emu-kernel bench-emu demo-emu
+
+emu-kernel: $(EMU_HIL_LIB)
+
+bench-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
+	@$(PY) -m stilldeck_emu.bench --duration $(EMU_BENCH_DURATION)
+
+demo-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
+	$(VENV)/bin/stilldeck-emu compare --duration $(EMU_DEMO_DURATION)
+
+# The kernel links the firmware library, whose rule lives in the core
+# engineer's firmware/port/host/host.mk; without it there is nothing to link.
+ifneq ($(wildcard firmware/port/host/host.mk),)
+BUILD_TARGETS  += $(EMU_HIL_LIB)
+PY_TEST_DEPS   += $(EMU_HIL_LIB)
+BENCH_TARGETS  += bench-emu
+DEMO_TARGETS   += demo-emu
+endif

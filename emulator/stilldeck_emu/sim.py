@@ -1,0 +1,431 @@
+"""The closed loop: six firmware drives, six electric cylinders, the Stewart
+platform on a moving deck, and the compensation setpoints.
+
+Rates (see docs/emulator.md):
+  * current loop 20 kHz: ADC/encoder models, sd_drive_tick, inverter, dq motor
+    (compiled kernel, emulator/kernel/hil.c);
+  * platform rigid-body step, coupled to the six motor shafts: every
+    ``plat_div`` ticks (default 1, i.e. 20 kHz, also in the kernel);
+  * deck motion: evaluated in closed form at 1 kHz and linearly interpolated
+    to the platform steps (periods >= 2 s: interpolation error < 1 um);
+  * setpoints (compensation master): ``control_hz`` (default 200 Hz, the MRU
+    rate and a CSP cycle of 5 ms), ``sd_drive_set_position_um`` with the CSP
+    interpolation time = one control period and velocity feed-forward;
+  * logging of the top pose: 1 kHz; CSV and gains: the control rate.
+
+Extension points (documented in docs/emulator.md):
+  * ``drive_factory(leg, cfg) -> sd_drive_t*`` builds each drive (cfg is a
+    ``sd_drive_config_t *`` of the firmware ffi, already filled in);
+  * ``setpoint_source``: an object with ``start(sim)`` and ``step(sim, t_s)``
+    called before every chunk (default: DirectSetpoints);
+  * ``on_chunk(sim, t_s)`` after every chunk of ``chunk_s`` of simulated time.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import stewart
+from .plant import MotorParams, ScrewParams, FrictionParams
+from .stewart import HOME_HEIGHT_M, PlatformParams
+
+DEFAULT_VBUS_V = 310.0
+L0 = stewart.LEG_NEUTRAL_M
+
+
+def _smoothstep(x):
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+class DirectSetpoints:
+    """The compensation master by direct call: sensor -> estimator -> IK -> drives.
+
+    Every control period it samples the scenario's motion sensor (at the
+    sensor's own rate), updates the DeckEstimator, predicts the deck motion
+    ``lookahead_s`` ahead (default: one control period, the CSP interpolation
+    time, so the interpolated reference arrives where the deck will be), and
+    sends each leg the stroke that cancels it with ``sd_drive_set_position_um``
+    (interp_us = control period, velocity feed-forward from the predicted deck
+    rates). The compensation is blended in over ``ramp_s`` from neutral."""
+
+    def __init__(self, control_hz=200.0, lookahead_s=None, ramp_s=1.0, seed=0):
+        self.control_hz = float(control_hz)
+        self.lookahead_s = lookahead_s
+        self.ramp_s = float(ramp_s)
+        self.seed = seed
+        self.sensor = None
+        self.estimator = None
+        self.next_control = 0.0
+        self.next_sample = 0.0
+        self.range_errors = 0
+
+    def start(self, sim):
+        ffi, lib = sim.fw
+        for d in sim.drives:
+            lib.sd_drive_set_mode(d, lib.SD_MODE_POSITION)
+            lib.sd_drive_set_posctrl(d, sim.posctrl)
+            rc = lib.sd_drive_enable(d, True)
+            if rc != lib.SD_OK:
+                raise RuntimeError("drive enable failed (%d), faults 0x%x" % (rc, lib.sd_drive_faults(d)))
+        self.sensor = sim.scenario.make_sensor(sim.seed)
+        self.estimator = sim.scenario.make_estimator()
+        self.period = 1.0 / self.control_hz
+        if self.lookahead_s is None:
+            self.lookahead_s = self.period
+        self.interp_us = int(round(self.period * 1e6))
+        self.next_control = 0.0
+        self.next_sample = 0.0
+        self.n_samples = 0
+        self.n_control = 0
+        self._block = None
+        self._block0 = 0
+
+    BLOCK = 200
+
+    def _measure(self, sim, t):
+        # The sensor sees only the deck, never the platform, so its samples are
+        # drawn in blocks (vectorised, in time order as MotionSensor requires);
+        # the estimator still fuses them one by one, at their own times.
+        while self.next_sample <= t + 1e-12:
+            j = self.n_samples - self._block0
+            if self._block is None or j >= len(self._block[0]):
+                self._block0 = self.n_samples
+                ts = (self.n_samples + np.arange(self.BLOCK)) / self.sensor.rate_hz
+                true = sim.true_deck_block(ts)
+                h, r, p = self.sensor.measure(ts, true)
+                self._block = (ts, np.asarray(h, float), np.asarray(r, float), np.asarray(p, float))
+                j = 0
+            ts, h, r, p = self._block
+            self.estimator.update(float(ts[j]), float(h[j]), float(r[j]), float(p[j]))
+            self.n_samples += 1
+            self.next_sample = self.n_samples / self.sensor.rate_hz
+
+    def step(self, sim, t):
+        if t + 1e-12 < self.next_control:
+            return
+        self.n_control += 1
+        self.next_control = self.n_control * self.period
+        self._measure(sim, t)
+        h, r, p, hv, rv, pv = self.estimator.predict(self.lookahead_s)
+        w = _smoothstep(t / self.ramp_s) if self.ramp_s > 0 else 1.0
+        legs, rates = stewart.compensating_legs_and_rates(h * w, r * w, p * w, hv * w, rv * w, pv * w)
+        _, lib = sim.fw
+        targets = sim.leg_targets_um
+        for i, d in enumerate(sim.drives):
+            target = int(round((legs[i] - L0) * 1e6))
+            targets[i] = target
+            rc = lib.sd_drive_set_position_um(d, target, int(round(rates[i] * 1e6)), self.interp_us)
+            if rc != 0:
+                self.range_errors += 1
+
+
+@dataclass
+class SimConfig:
+    current_hz: int = 20000
+    plat_div: int = 2
+    control_hz: float = 200.0
+    log_hz: float = 1000.0
+    deck_hz: float = 1000.0
+    chunk_s: float | None = None            # default: one control period
+    vbus_v: float = DEFAULT_VBUS_V
+    motor: MotorParams = field(default_factory=MotorParams)
+    screw: ScrewParams = field(default_factory=ScrewParams)
+    friction: FrictionParams = field(default_factory=FrictionParams)
+    platform: PlatformParams = field(default_factory=PlatformParams)
+    adc_offset_counts: tuple = (0.0,) * 12
+    adc_noise_counts: float = 0.0
+    encoder_cpr: int | None = None          # None: the drive's default config
+    stop_k_n_per_m: float = 2.0e6           # mechanical end stops at 326 / 526 mm
+    stop_c_ns_per_m: float = 2.0e4
+    ramp_s: float = 1.0
+    metric_start_s: float | None = None     # None: min(2 s, duration / 2)
+    # The regular case needs up to 197 rad/s on legs 3-4 (209 mm/s of stroke);
+    # the firmware's default clamp (150 rad/s) and trip (180 rad/s) are below
+    # that, so the emulator raises them (the 310 V bus still limits the speed
+    # through the back-EMF, ~188 rad/s; that is modelled, not hidden).
+    speed_max_mrad_s: int = 240000
+    speed_limit_mrad_s: int = 260000
+    config_overrides: dict = field(default_factory=dict)   # sd_drive_config_t fields, applied last
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    controller: str
+    seed: int
+    duration_s: float
+    wall_s: float
+    t: np.ndarray                    # log times (1 kHz)
+    top: np.ndarray                  # (N, 3): heave mm, roll deg, pitch deg (inertial)
+    uncomp: np.ndarray               # (N, 3): the same without compensation
+    legs_mm: np.ndarray              # (N, 6) actual leg lengths
+    t_ctl: np.ndarray                # control-rate times
+    gains: np.ndarray                # (M, 3) leg 1 kp, ki, kd
+    deck: np.ndarray                 # (N, 3) deck heave mm, roll deg, pitch deg
+    wave: np.ndarray                 # (N,) wave elevation m
+    metric_start_s: float
+    faults: list
+    range_errors: int
+
+    def window(self):
+        return self.t >= self.metric_start_s - 1e-9
+
+    def metrics(self):
+        w = self.window()
+        keys = ("heave_mm", "roll_deg", "pitch_deg")
+
+        def rms(a):
+            return {k: float(np.sqrt(np.mean(a[w, i] ** 2))) for i, k in enumerate(keys)}
+
+        return {
+            "rmse": rms(self.top),
+            "max_abs": {k: float(np.max(np.abs(self.top[w, i]))) for i, k in enumerate(keys)},
+            "uncompensated_rmse": rms(self.uncomp),
+        }
+
+    def to_json(self):
+        d = {"scenario": self.scenario, "controller": self.controller, "seed": self.seed,
+             "duration_s": self.duration_s, "wall_s": round(self.wall_s, 3),
+             "realtime_factor": round(self.duration_s / self.wall_s, 2) if self.wall_s > 0 else None}
+        d.update(self.metrics())
+        return d
+
+
+def kernel_params(hffi, c: SimConfig, *, i_fullscale_a, vbus_fullscale_v, encoder_cpr):
+    """hil_params_t for the kernel from the emulator's configuration and the
+    drive's sensing scales (so plant and firmware agree on counts)."""
+    p = hffi.new("hil_params_t *")
+    p.dt_s = 1.0 / c.current_hz
+    p.plat_div = c.plat_div
+    m = c.motor
+    p.r_ohm, p.l_h, p.psi_wb, p.j_kgm2, p.b_nms = m.r_ohm, m.l_h, m.psi_wb, m.j_kgm2, m.b_nms
+    p.pole_pairs = m.pole_pairs
+    p.coulomb_nm = c.friction.coulomb_nm
+    p.coulomb_vel_rad_s = c.friction.coulomb_vel_rad_s
+    p.viscous_extra_nms = c.friction.viscous_nms
+    p.vbus_v = c.vbus_v
+    p.i_fullscale_a = i_fullscale_a
+    p.vbus_fullscale_v = vbus_fullscale_v
+    for k in range(12):
+        p.adc_offset_counts[k] = c.adc_offset_counts[k]
+    p.adc_noise_counts = c.adc_noise_counts
+    p.encoder_cpr = encoder_cpr
+    p.lead_m = c.screw.lead_m
+    p.ratio = c.screw.ratio
+    p.leg_neutral_m = stewart.LEG_NEUTRAL_M
+    p.leg_min_m = stewart.LEG_MIN_M
+    p.leg_max_m = stewart.LEG_MAX_M
+    p.stop_k_n_per_m = c.stop_k_n_per_m
+    p.stop_c_ns_per_m = c.stop_c_ns_per_m
+    for k, v in enumerate(stewart.BASE_JOINTS.ravel()):
+        p.base_joints[k] = v
+    for k, v in enumerate(stewart.TOP_JOINTS.ravel()):
+        p.top_joints[k] = v
+    p.mass_kg = c.platform.mass_total
+    for k, v in enumerate(c.platform.inertia_body().ravel()):
+        p.inertia_body[k] = v
+    p.gravity_mps2 = c.platform.gravity_mps2
+    return p
+
+
+def default_drive_factory(sim):
+    ffi, lib = sim.fw
+    size = lib.sd_drive_size()
+
+    def factory(leg, cfg):
+        buf = ffi.new("uint64_t[]", (size + 7) // 8)     # 8-byte aligned
+        sim._keep.append(buf)
+        d = ffi.cast("sd_drive_t *", buf)
+        rc = lib.sd_drive_init(d, cfg)
+        if rc != lib.SD_OK:
+            raise RuntimeError("sd_drive_init failed for leg %d (%d)" % (leg, rc))
+        return d
+
+    return factory
+
+
+class Simulation:
+    """Six firmware drives + plant on a moving deck. See the module docstring."""
+
+    def __init__(self, scenario, controller="pid", *, seed=0, config: SimConfig | None = None,
+                 drive_factory=None, setpoint_source=None, on_chunk=None, fw=None):
+        from . import kernel
+        if fw is None:
+            from . import fw as fwmod
+            fw = fwmod.load()
+        if controller not in ("pid", "bppid"):
+            raise ValueError("controller must be 'pid' or 'bppid', got %r" % (controller,))
+        self.scenario = scenario
+        self.controller = controller
+        self.seed = int(seed)
+        self.cfg = config or SimConfig()
+        self.fw = fw
+        self.hil = kernel.load()
+        ffi, lib = self.fw
+        self.posctrl = lib.SD_POSCTRL_BPPID if controller == "bppid" else lib.SD_POSCTRL_PID
+        self._keep = []
+        self.on_chunk = on_chunk
+        self.setpoint_source = setpoint_source or DirectSetpoints(
+            control_hz=self.cfg.control_hz, ramp_s=self.cfg.ramp_s, seed=self.seed)
+        self.leg_targets_um = np.zeros(6, dtype=np.int64)
+
+        # drive configuration: the firmware defaults, then the emulator's plant facts
+        self.drive_configs = []
+        self.drives = []
+        factory = drive_factory or default_drive_factory(self)
+        for leg in range(1, 7):
+            cfg = ffi.new("sd_drive_config_t *")
+            lib.sd_drive_default_config(cfg)
+            cfg.current_loop_hz = self.cfg.current_hz
+            cfg.pole_pairs = self.cfg.motor.pole_pairs
+            cfg.elec_offset_counts = 0
+            cfg.screw_lead_um = int(round(self.cfg.screw.lead_m * 1e6))
+            cfg.reduction_x1000 = int(round(self.cfg.screw.ratio * 1000))
+            if self.cfg.encoder_cpr:
+                cfg.encoder_cpr = int(self.cfg.encoder_cpr)
+            cfg.posctrl = self.posctrl
+            cfg.speed_max_mrad_s = self.cfg.speed_max_mrad_s
+            cfg.speed_limit_mrad_s = self.cfg.speed_limit_mrad_s
+            cfg.bp_seed = (self.seed * 7919 + leg) & 0xFFFFFFFF
+            for k, v in self.cfg.config_overrides.items():
+                setattr(cfg, k, v)
+            self.drive_configs.append(cfg)
+            self.drives.append(factory(leg, cfg))
+        self._init_kernel()
+
+    # -- kernel set-up ---------------------------------------------------------
+    def _init_kernel(self):
+        hffi, _ = self.hil
+        cfg0 = self.drive_configs[0]
+        p = kernel_params(hffi, self.cfg, i_fullscale_a=cfg0.i_fullscale_ma / 1000.0,
+                          vbus_fullscale_v=cfg0.vbus_fullscale_mv / 1000.0, encoder_cpr=cfg0.encoder_cpr)
+        self.params = p
+        self.state = hffi.new("hil_state_t *")
+        self.state.rng = (0x5DEECE66D ^ (self.seed * 0x9E3779B97F4A7C15)) & 0xFFFFFFFFFFFFFFFF
+        self.drive_ptrs = hffi.new("void *[6]", [hffi.cast("void *", self.fw[0].cast("uintptr_t", d))
+                                                 for d in self.drives])
+        self.t_s = 0.0
+        self._deck_table = None
+
+    def true_deck_at(self, t):
+        """True deck (heave_m, roll_rad, pitch_rad) at time t: from the run's 1 kHz
+        table when t is on its grid, else evaluated in closed form."""
+        x = t * self.cfg.deck_hz
+        i = int(round(x))
+        if self._deck_table is not None and abs(x - i) < 1e-6 and 0 <= i < len(self._deck_table):
+            row = self._deck_table[i]
+            return float(row[0]), float(row[1]), float(row[2])
+        d = self.scenario.deck_motion(np.array([t]))
+        return float(d.heave_m[0]), float(d.roll_rad[0]), float(d.pitch_rad[0])
+
+    def true_deck_block(self, ts):
+        """True deck (heave_m, roll_rad, pitch_rad) arrays at the times ts."""
+        ts = np.asarray(ts, float)
+        x = ts * self.cfg.deck_hz
+        i = np.rint(x).astype(np.int64)
+        tab = self._deck_table
+        if tab is not None and np.all(np.abs(x - i) < 1e-6) and i.min() >= 0 and i.max() < len(tab):
+            return tab[i, 0], tab[i, 1], tab[i, 2]
+        d = self.scenario.deck_motion(ts)
+        return d.heave_m, d.roll_rad, d.pitch_rad
+
+    def _deck_rows(self, t):
+        d = self.scenario.deck_motion(t)
+        return np.stack([d.heave_m, d.roll_rad, d.pitch_rad, d.heave_v, d.roll_v, d.pitch_v,
+                         d.heave_a, d.roll_a, d.pitch_a], axis=1), d
+
+    # -- run -------------------------------------------------------------------
+    def run(self, duration_s, progress=None):
+        if not (duration_s > 0 and math.isfinite(duration_s)):
+            raise ValueError("duration must be a positive number of seconds, got %r" % (duration_s,))
+        hffi, hlib = self.hil
+        c = self.cfg
+        tick = 1.0 / c.current_hz
+        chunk_s = c.chunk_s or 1.0 / c.control_hz
+        nchunk = int(round(chunk_s * c.current_hz))
+        log_div = int(round(c.current_hz / c.log_hz))
+        if nchunk % c.plat_div or nchunk % log_div:
+            raise ValueError("chunk (%d ticks) must be a multiple of plat_div and log divider" % nchunk)
+        nchunks = int(math.ceil(duration_s / chunk_s - 1e-9))
+        duration_s = nchunks * chunk_s
+        metric_start = c.metric_start_s if c.metric_start_s is not None else min(2.0, duration_s / 2)
+
+        # deck motion at deck_hz over the whole run (closed form), interpolated per chunk
+        t_deck = np.arange(0.0, duration_s + 2.0 / c.deck_hz, 1.0 / c.deck_hz)
+        deck_rows, _ = self._deck_rows(t_deck)
+        deck_rows = np.ascontiguousarray(deck_rows)
+        self._deck_table = deck_rows
+
+        b0 = np.ascontiguousarray(deck_rows[0], dtype=float)
+        rc = hlib.hil_init_state(self.params, self.state, hffi.cast("double *", hffi.from_buffer(b0)))
+        if rc != 0:
+            raise RuntimeError("kernel: initial forward kinematics failed")
+        self.setpoint_source.start(self)
+
+        rows_per_chunk = nchunk // log_div
+        log = hffi.new("hil_log_row_t[]", rows_per_chunk)
+        log_buf = np.frombuffer(hffi.buffer(log), dtype=np.float64).reshape(rows_per_chunk, 19)
+        all_log = np.empty((nchunks * rows_per_chunk, 19))
+        ffi, lib = self.fw
+        sig = ffi.new("sd_signals_t *")
+        t_ctl = np.empty(nchunks)
+        gains = np.empty((nchunks, 3))
+        deck_ptr = hffi.cast("double *", hffi.from_buffer(deck_rows))
+        deck_n = len(deck_rows)
+        deck_dt = 1.0 / c.deck_hz
+
+        bar = None
+        if progress is None:
+            progress = sys.stderr.isatty()
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=round(duration_s, 3), unit="s", file=sys.stderr, leave=False,
+                       desc="%s/%s" % (self.scenario.name, self.controller))
+        wall0 = time.perf_counter()
+        kernel_s = 0.0
+        q16 = 1.0 / 65536.0
+        for k in range(nchunks):
+            t0 = k * chunk_s
+            self.t_s = t0
+            self.setpoint_source.step(self, t0)
+            tk = time.perf_counter()
+            n = hlib.hil_run(self.params, self.state, self.drive_ptrs, nchunk, deck_ptr, deck_n, deck_dt,
+                             log, log_div, hffi.NULL, hffi.NULL)
+            kernel_s += time.perf_counter() - tk
+            if n != rows_per_chunk:
+                raise RuntimeError("kernel returned %d" % n)
+            all_log[k * rows_per_chunk:(k + 1) * rows_per_chunk] = log_buf
+            lib.sd_drive_signals(self.drives[0], sig)
+            t_ctl[k] = t0 + chunk_s
+            gains[k] = (sig.kp_q16 * q16, sig.ki_q16 * q16, sig.kd_q16 * q16)
+            self.t_s = t0 + chunk_s
+            if self.on_chunk is not None:
+                self.on_chunk(self, self.t_s)
+            if bar is not None and k % 20 == 19:
+                bar.update(round(20 * chunk_s, 6))
+        wall = time.perf_counter() - wall0
+        self.kernel_wall_s = kernel_s
+        if bar is not None:
+            bar.close()
+
+        t = all_log[:, 0]
+        pose = all_log[:, 1:7]
+        top = np.stack([(pose[:, 2] - HOME_HEIGHT_M) * 1e3, np.degrees(pose[:, 3]),
+                        np.degrees(pose[:, 4])], axis=1)
+        rows, d = self._deck_rows(t)
+        # without compensation the legs stay at mid-stroke and the top moves rigidly with the deck
+        rb = stewart.rotation(rows[:, 1], rows[:, 2], np.zeros_like(t))
+        z_unc = rows[:, 0] + rb[:, 2, 2] * HOME_HEIGHT_M - HOME_HEIGHT_M
+        uncomp = np.stack([z_unc * 1e3, np.degrees(rows[:, 1]), np.degrees(rows[:, 2])], axis=1)
+        deck = np.stack([rows[:, 0] * 1e3, np.degrees(rows[:, 1]), np.degrees(rows[:, 2])], axis=1)
+        faults = [int(lib.sd_drive_faults(dr)) for dr in self.drives]
+        return RunResult(scenario=self.scenario.name, controller=self.controller, seed=self.seed,
+                         duration_s=round(duration_s, 6), wall_s=wall, t=t, top=top, uncomp=uncomp,
+                         legs_mm=all_log[:, 7:13] * 1e3, t_ctl=t_ctl, gains=gains, deck=deck,
+                         wave=d.wave_elevation_m, metric_start_s=metric_start, faults=faults,
+                         range_errors=getattr(self.setpoint_source, "range_errors", 0))

@@ -1,0 +1,89 @@
+"""stilldeck-emu command line: results and bad input (subprocesses with timeouts)."""
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def _run(*args, timeout=120):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([sys.executable, "-m", "stilldeck_emu.cli", *args], capture_output=True,
+                          text=True, timeout=timeout, env=env)
+
+
+def _libs_ok():
+    try:
+        from stilldeck_emu import fw, kernel
+        kernel.load()
+        fw.load()
+        return True
+    except Exception:  # noqa: BLE001
+        return False
+
+
+needs_libs = pytest.mark.skipif(not _libs_ok(), reason="kernel/firmware library not built")
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "--scenario", "no-such-sea", "--controller", "pid"], "invalid choice"),
+    (["run", "--scenario", "regular", "--controller", "pid", "--duration", "-2"], "positive"),
+    (["run", "--scenario", "regular", "--controller", "pid", "--duration", "nan"], "positive"),
+    (["run", "--scenario", "regular", "--controller", "lqr"], "invalid choice"),
+    (["run", "--scenario", "irregular", "--controller", "pid", "--hs", "-1"], "hs"),
+    (["run", "--scenario", "irregular", "--controller", "pid", "--tp", "1"], "tp"),
+    (["ik", "--pose", "0,0,200,0,0,0"], "unreachable"),
+    (["ik", "--pose", "0,0,0,0,0,60"], "unreachable"),
+    (["ik", "--pose", "1,2,3"], "six comma-separated"),
+    (["ik", "--pose", "a,b,c,d,e,f"], "not a number"),
+    (["ik", "--pose", "0,0,inf,0,0,0"], "finite"),
+    (["compare", "--duration", "0"], "positive"),
+])
+def test_bad_input_clear_message_nonzero_exit(args, needle):
+    p = _run(*args)
+    assert p.returncode != 0
+    assert needle in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_ik_json():
+    p = _run("ik", "--pose", "0,0,0,0,0,0", "--json")
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert d["leg_lengths_mm"] == [426.0] * 6
+    p = _run("ik", "--pose=-10,5,20,1,-2,3", "--json")
+    legs = json.loads(p.stdout)["leg_lengths_mm"]
+    assert len(legs) == 6 and all(326 < v < 526 for v in legs) and len(set(legs)) == 6
+
+
+def test_help_everywhere():
+    for sub in ([], ["run"], ["compare"], ["ik"]):
+        p = _run(*sub, "--help")
+        assert p.returncode == 0 and "usage" in p.stdout
+
+
+@needs_libs
+def test_run_json_keys_and_out(tmp_path):
+    p = _run("run", "--scenario", "irregular", "--controller", "bppid", "--duration", "2", "--seed", "5",
+             "--json", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert set(d) == {"scenario", "controller", "seed", "duration_s", "wall_s", "realtime_factor",
+                      "rmse", "max_abs", "uncompensated_rmse"}
+    for k in ("rmse", "max_abs", "uncompensated_rmse"):
+        assert set(d[k]) == {"heave_mm", "roll_deg", "pitch_deg"}
+    assert d["scenario"] == "irregular" and d["seed"] == 5 and d["duration_s"] == 2.0
+    assert d["rmse"]["heave_mm"] < d["uncompensated_rmse"]["heave_mm"] / 10
+    with open(tmp_path / "timeseries.csv") as f:
+        rows = list(csv.DictReader(f))
+    need = ["t_s", "wave_elevation_m", "deck_heave_mm", "deck_roll_deg", "deck_pitch_deg", "top_heave_mm",
+            "top_roll_deg", "top_pitch_deg"] + ["leg%d_mm" % i for i in range(1, 7)] + ["kp1", "ki1", "kd1"]
+    assert all(c in rows[0] for c in need)
+    assert len(rows) == 400
+    assert 326 < float(rows[-1]["leg3_mm"]) < 526
+    for png in ("deviation.png", "gains.png"):
+        assert (tmp_path / png).stat().st_size > 1000

@@ -1,0 +1,133 @@
+"""Closed loop: six firmware drives, plant, platform, compensation (emulator)."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from stilldeck_emu import kernel
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture(scope="module")
+def libs():
+    try:
+        kernel.load()
+        from stilldeck_emu import fw
+        fw.load()
+    except Exception as e:  # noqa: BLE001
+        pytest.skip("kernel/firmware library not built: %s" % e)
+
+
+class _Sensor:
+    rate_hz = 200.0
+
+    def measure(self, t, true):
+        return true
+
+
+class _Estimator:
+    """Last sample plus linear extrapolation (enough for a smooth sine)."""
+
+    def __init__(self):
+        self.hist = []
+
+    def update(self, t, h, r, p):
+        self.hist = (self.hist + [(t, h, r, p)])[-2:]
+
+    def predict(self, t_ahead):
+        if len(self.hist) < 2:
+            t, *x = self.hist[-1]
+            return (*x, 0.0, 0.0, 0.0)
+        (t0, *a), (t1, *b) = self.hist
+        v = [(bb - aa) / (t1 - t0) for aa, bb in zip(a, b)]
+        return tuple(bb + vv * t_ahead for bb, vv in zip(b, v)) + tuple(v)
+
+
+class LocalSine:
+    """A local deck motion on the scenario contract: heave 30 mm, roll/pitch 1 deg, 3 s period."""
+    name = "local-sine"
+
+    def deck_motion(self, t):
+        t = np.atleast_1d(np.asarray(t, float))
+        w = 2 * math.pi / 3.0
+        s, c = np.sin(w * t), np.cos(w * t)
+        a, r = 0.03, math.radians(1.0)
+        return SimpleNamespace(heave_m=a * s, heave_v=a * w * c, heave_a=-a * w * w * s,
+                               roll_rad=r * s, roll_v=r * w * c, roll_a=-r * w * w * s,
+                               pitch_rad=r * c, pitch_v=-r * w * s, pitch_a=-r * w * w * c,
+                               wave_elevation_m=10 * a * s)
+
+    def make_sensor(self, seed=0):
+        return _Sensor()
+
+    def make_estimator(self):
+        return _Estimator()
+
+
+def test_compensation_cuts_the_deviation(libs):
+    from stilldeck_emu.sim import Simulation
+    res = Simulation(LocalSine(), "pid", seed=0).run(4.0, progress=False)
+    m = res.metrics()
+    assert res.faults == [0] * 6
+    for key in ("heave_mm", "roll_deg", "pitch_deg"):
+        assert m["rmse"][key] < m["uncompensated_rmse"][key] / 20, (key, m)
+    assert m["uncompensated_rmse"]["heave_mm"] == pytest.approx(30 / math.sqrt(2), rel=0.1)
+    # legs really moved: stroke spans several mm
+    assert np.ptp(res.legs_mm[res.window()], axis=0).min() > 10
+
+
+def test_reproducible_for_a_seed(libs):
+    from stilldeck_emu.scenarios import make_scenario
+    from stilldeck_emu.sim import Simulation
+
+    def once(seed):
+        r = Simulation(make_scenario("irregular-noise", seed=seed), "bppid", seed=seed).run(1.5, progress=False)
+        return r.to_json(), r.top
+
+    a, ta = once(3)
+    b, tb = once(3)
+    c, tc = once(4)
+    assert np.array_equal(ta, tb)
+    for k in ("rmse", "max_abs", "uncompensated_rmse"):
+        assert a[k] == b[k]
+    assert not np.array_equal(ta, tc)
+
+
+def test_extension_points(libs):
+    from stilldeck_emu.sim import Simulation, default_drive_factory
+
+    made, chunks = [], []
+
+    class Hold:
+        """A setpoint source that never moves the legs: the top rides the deck."""
+
+        def start(self, sim):
+            ffi, lib = sim.fw
+            for d in sim.drives:
+                lib.sd_drive_set_mode(d, lib.SD_MODE_POSITION)
+                assert lib.sd_drive_enable(d, True) == 0
+
+        def step(self, sim, t):
+            pass
+
+    sim_holder = {}
+
+    def factory(leg, cfg):
+        made.append((leg, cfg.posctrl))
+        return default_drive_factory(sim_holder["sim"])(leg, cfg)
+
+    # the factory needs the sim for allocation bookkeeping; build it lazily
+    class _Sim(Simulation):
+        def __init__(self, *a, **k):
+            sim_holder["sim"] = self
+            super().__init__(*a, **k)
+
+    sim = _Sim(LocalSine(), "bppid", drive_factory=factory, setpoint_source=Hold(),
+               on_chunk=lambda s, t: chunks.append(t))
+    res = sim.run(1.0, progress=False)
+    assert [m[0] for m in made] == [1, 2, 3, 4, 5, 6]
+    assert len(chunks) == 200 and chunks[-1] == pytest.approx(1.0)
+    m = res.metrics()
+    assert m["rmse"]["heave_mm"] == pytest.approx(m["uncompensated_rmse"]["heave_mm"], rel=0.05)
