@@ -9,7 +9,8 @@ CORE_HDRS := $(wildcard $(CORE_DIR)/*.h)
 CORE_TEST_DIR   := tests/unit/core
 CORE_TEST_SRCS  := $(sort $(wildcard $(CORE_TEST_DIR)/test_*.c))
 CORE_TEST_BINS  := $(patsubst $(CORE_TEST_DIR)/%.c,$(BUILD)/test/core/%,$(CORE_TEST_SRCS))
-CORE_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 -I$(CORE_DIR) -I$(UNITY_DIR) -I$(CORE_TEST_DIR)
+CORE_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 -I$(CORE_DIR) -I$(UNITY_DIR) -I$(CORE_TEST_DIR) \
+                   -I$(CORE_TEST_DIR)/unity_shim/include
 
 $(BUILD)/test/core/%: $(CORE_TEST_DIR)/%.c $(CORE_SRCS) $(CORE_HDRS) $(wildcard $(CORE_TEST_DIR)/*.h) $(UNITY_DIR)/unity.c
 	@mkdir -p $(dir $@)

@@ -8,7 +8,7 @@
  * Angles are uint16_t "turn16": 65536 = 2 pi, wrapping naturally.
  * Max errors (measured by tests/unit/core/test_fixmath.c, documented in
  * docs/fixed-point.md): sin/cos <= 2 LSB Q15, tanh <= 2 LSB Q16,
- * g <= 1 LSB Q16, isqrt exact floor, recip <= 1 LSB of its Q30 mantissa. */
+ * g <= 1.25 LSB Q16, isqrt exact floor, recip <= 1 LSB + 2^-29 relative. */
 #ifndef SD_FIXMATH_H
 #define SD_FIXMATH_H
 

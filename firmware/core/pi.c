@@ -41,7 +41,7 @@ int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
     } else {
         pi->integ_q32 = fm_clamp64(pi->integ_q32, lo_q32, hi_q32);
     }
-    int64_t u = (int64_t)p + (pi->integ_q32 >> 32);
+    int64_t u = (int64_t)p + ((pi->integ_q32 + ((int64_t)1 << 31)) >> 32);
     int64_t uc = fm_clamp64(u, lo, hi);
     pi->saturated = (uc != u);
     pi->out = (int32_t)uc;

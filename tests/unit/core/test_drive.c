@@ -1,0 +1,297 @@
+#include "core_test.h"
+#include "drive.h"
+#include <string.h>
+
+static sd_drive_t D;
+static sd_drive_config_t C;
+
+static void tick(uint16_t ia, uint16_t ib, uint16_t vb, uint32_t enc, sd_tick_out_t *out)
+{
+    sd_tick_in_t in = { ia, ib, vb, enc };
+    sd_drive_tick(&D, &in, out);
+}
+
+static void fresh(void)
+{
+    sd_drive_default_config(&C);
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_init(&D, &C));
+}
+
+static void test_size_and_defaults(void)
+{
+    TEST_ASSERT_EQUAL_UINT(sizeof(struct sd_drive), sd_drive_size());
+    fresh();
+    TEST_ASSERT_EQUAL_UINT32(20000, C.current_loop_hz);
+    TEST_ASSERT_EQUAL_UINT16(5, C.pole_pairs);
+    TEST_ASSERT_EQUAL_INT32(-100000, C.stroke_min_um);
+    TEST_ASSERT_EQUAL_INT32(225 * 65536, C.pid_kp_q16);
+    sd_drive_config_t got;
+    sd_drive_get_config(&D, &got);
+    TEST_ASSERT_EQUAL_MEMORY(&C, &got, sizeof C);
+}
+
+static void test_config_rejected(void)
+{
+    fresh();
+    sd_drive_config_t b;
+#define REJECT(stmt) do { b = C; stmt; TEST_ASSERT_EQUAL_INT(SD_ERR_PARAM, sd_drive_init(&D, &b)); } while (0)
+    REJECT(b.current_loop_hz = 0);
+    REJECT(b.speed_div = 0);
+    REJECT(b.pos_div = 0);
+    REJECT(b.pos_div = 60000);
+    REJECT(b.pole_pairs = 0);
+    REJECT(b.encoder_cpr = 3);
+    REJECT(b.i_fullscale_ma = 0);
+    REJECT(b.screw_lead_um = 0);
+    REJECT(b.reduction_x1000 = 0);
+    REJECT(b.stroke_min_um = b.stroke_max_um);
+    REJECT(b.vbus_min_mv = b.vbus_max_mv + 1);
+    REJECT(b.cur_kp_q16 = -1);
+    REJECT(b.posctrl = 2);
+    REJECT(b.bp_eta_q16 = 65537);
+    REJECT(b.iq_max_ma = 0);
+    TEST_ASSERT_EQUAL_INT(SD_ERR_PARAM, sd_drive_init(&D, NULL));
+    TEST_ASSERT_EQUAL_INT(SD_ERR_PARAM, sd_drive_init(NULL, &C));
+#undef REJECT
+}
+
+static void test_disabled_outputs_off_and_enable(void)
+{
+    fresh();
+    sd_tick_out_t o;
+    tick(2048, 2048, 2822, 0, &o);
+    TEST_ASSERT_EQUAL_UINT8(0, o.pwm_enable);
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&D, true));
+    tick(2048, 2048, 2822, 0, &o);
+    TEST_ASSERT_EQUAL_UINT8(1, o.pwm_enable);
+    TEST_ASSERT_EQUAL_UINT16(16384, o.duty_q15[0]);
+    TEST_ASSERT_EQUAL_INT(SD_ERR_STATE, sd_drive_configure(&D, &C));   /* only while disabled */
+    sd_drive_enable(&D, false);
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_configure(&D, &C));
+    sd_signals_t s;
+    sd_drive_signals(&D, &s);
+    TEST_ASSERT_EQUAL_UINT32(2, s.tick_count);
+    TEST_ASSERT_INT_WITHIN(200, 310000, s.vbus_mv);
+}
+
+static void test_enable_takes_actual_position(void)
+{
+    fresh();
+    sd_tick_out_t o;
+    for (int k = 0; k < 40; k++) tick(2048, 2048, 2822, 24576, &o);   /* 24576 counts = 10 mm */
+    sd_drive_enable(&D, true);
+    for (int k = 0; k < 40; k++) tick(2048, 2048, 2822, 24576, &o);
+    sd_signals_t s;
+    sd_drive_signals(&D, &s);
+    TEST_ASSERT_INT_WITHIN(1, 10000, s.pos_act_um);
+    TEST_ASSERT_EQUAL_INT32(s.pos_act_um, s.pos_ref_um);
+    TEST_ASSERT_EQUAL_INT32(0, s.speed_ref_mrad_s);
+}
+
+static void test_setpoint_range(void)
+{
+    fresh();
+    TEST_ASSERT_EQUAL_INT(SD_ERR_RANGE, sd_drive_set_position_um(&D, 100001, 0, 0));
+    TEST_ASSERT_EQUAL_INT(SD_ERR_RANGE, sd_drive_set_position_um(&D, -100001, 0, 0));
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_position_um(&D, 100000, 0, 0));
+    TEST_ASSERT_EQUAL_INT(SD_ERR_PARAM, sd_drive_set_mode(&D, (sd_mode_t)7));
+    TEST_ASSERT_EQUAL_INT(SD_ERR_PARAM, sd_drive_set_posctrl(&D, (sd_posctrl_t)7));
+}
+
+static void test_overcurrent_latches_and_resets(void)
+{
+    fresh();
+    sd_tick_out_t o;
+    tick(2048, 2048, 2822, 0, &o);
+    sd_drive_enable(&D, true);
+    tick(2048 + 1700, 2048, 2822, 0, &o);                /* 16.6 A > 15 A */
+    TEST_ASSERT_EQUAL_UINT32(SD_FAULT_OVERCURRENT, sd_drive_faults(&D));
+    TEST_ASSERT_EQUAL_UINT8(0, o.pwm_enable);
+    TEST_ASSERT_EQUAL_INT(SD_ERR_STATE, sd_drive_enable(&D, true));
+    TEST_ASSERT_EQUAL_UINT32(SD_FAULT_OVERCURRENT, sd_drive_fault_reset(&D));   /* cause still there */
+    tick(2048, 2048, 2822, 0, &o);
+    TEST_ASSERT_EQUAL_UINT32(0, sd_drive_fault_reset(&D));
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&D, true));
+}
+
+static void test_vbus_overspeed_stroke(void)
+{
+    fresh();
+    sd_tick_out_t o;
+    tick(2048, 2048, 2822, 0, &o);
+    sd_drive_enable(&D, true);
+    tick(2048, 2048, 1000, 0, &o);                       /* 110 V */
+    TEST_ASSERT_EQUAL_UINT32(SD_FAULT_VBUS_UNDER, sd_drive_faults(&D));
+    tick(2048, 2048, 2822, 0, &o);
+    sd_drive_fault_reset(&D);
+    sd_drive_enable(&D, true);
+    /* encoder racing: 200 counts per tick = 383 rad/s */
+    uint32_t enc = 0;
+    for (int k = 0; k < 8; k++) { enc += 200; tick(2048, 2048, 2822, enc, &o); }
+    TEST_ASSERT_TRUE(sd_drive_faults(&D) & SD_FAULT_OVERSPEED);
+    /* stroke beyond +100 mm (encoder there before enable, so no overspeed on the way) */
+    fresh();
+    for (int k = 0; k < 40; k++) tick(2048, 2048, 2822, 250000, &o);   /* 101.7 mm */
+    sd_drive_enable(&D, true);
+    for (int k = 0; k < 40; k++) tick(2048, 2048, 2822, 250000, &o);
+    TEST_ASSERT_TRUE(sd_drive_faults(&D) & SD_FAULT_STROKE_LIMIT);
+    TEST_ASSERT_TRUE(sd_drive_fault_reset(&D) & SD_FAULT_STROKE_LIMIT);
+}
+
+static void test_following_error(void)
+{
+    fresh();
+    sd_tick_out_t o;
+    tick(2048, 2048, 2822, 0, &o);
+    sd_drive_enable(&D, true);
+    sd_drive_set_position_um(&D, 50000, 0, 0);           /* motor never moves (encoder frozen) */
+    for (int k = 0; k < 20 * 99; k++) tick(2048, 2048, 2822, 0, &o);
+    TEST_ASSERT_EQUAL_UINT32(0, sd_drive_faults(&D) & SD_FAULT_FOLLOWING);
+    for (int k = 0; k < 20 * 3; k++) tick(2048, 2048, 2822, 0, &o);
+    TEST_ASSERT_TRUE(sd_drive_faults(&D) & SD_FAULT_FOLLOWING);
+    TEST_ASSERT_EQUAL_UINT32(0, sd_drive_fault_reset(&D) & SD_FAULT_FOLLOWING);
+}
+
+/* simple motor (float, test-side) for a closed-loop sanity check of the whole drive */
+typedef struct { double id, iq, w, th; } motor_t;
+
+static void motor_step(motor_t *m, const uint16_t d[3], int en, double dt)
+{
+    const double R = 1.82, L = 8.75e-3, psi = 0.1827, J = 2.1e-4, B = 0.0076, p = 5, vb = 310;
+    for (int s = 0; s < 2; s++) {
+        double h = dt / 2, the = p * m->th, we = p * m->w;
+        if (en) {
+            double va = d[0] / 32768.0 * vb, vbb = d[1] / 32768.0 * vb, vc = d[2] / 32768.0 * vb;
+            double al = (2 * va - vbb - vc) / 3, be = (vbb - vc) / sqrt(3.0);
+            double vd = al * cos(the) + be * sin(the), vq = -al * sin(the) + be * cos(the);
+            m->id += (vd - R * m->id + we * L * m->iq) / L * h;
+            m->iq += (vq - R * m->iq - we * L * m->id - we * psi) / L * h;
+        } else {
+            m->id = m->iq = 0;
+        }
+        m->w += (1.5 * p * psi * m->iq - B * m->w) / J * h;
+        m->th += m->w * h;
+    }
+}
+
+static void sense(const motor_t *m, sd_tick_in_t *in)
+{
+    double the = 5 * m->th;
+    double al = m->id * cos(the) - m->iq * sin(the), be = m->id * sin(the) + m->iq * cos(the);
+    double ia = al, ib = -0.5 * al + sqrt(3.0) / 2 * be;
+    in->adc_ia = (uint16_t)lround(2048 + ia * 2048 / 20.0);
+    in->adc_ib = (uint16_t)lround(2048 + ib * 2048 / 20.0);
+    in->adc_vbus = 2822;
+    in->enc_count = (uint32_t)(int32_t)floor(m->th * 16384 / (2 * PI_D));
+}
+
+static void run_closed(motor_t *m, int n, sd_tick_out_t *o)
+{
+    sd_tick_in_t in;
+    for (int k = 0; k < n; k++) {
+        sense(m, &in);
+        sd_drive_tick(&D, &in, o);
+        motor_step(m, o->duty_q15, o->pwm_enable, 50e-6);
+    }
+}
+
+static void test_closed_loop_step_pid_and_bppid(void)
+{
+    for (int ctrl = 0; ctrl < 2; ctrl++) {
+        fresh();
+        motor_t m = { 0, 0, 0, 0 };
+        sd_tick_out_t o;
+        run_closed(&m, 10, &o);
+        sd_drive_set_posctrl(&D, (sd_posctrl_t)ctrl);
+        sd_drive_enable(&D, true);
+        TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_position_um(&D, 10000, 0, 200000));   /* 10 mm in 0.2 s */
+        run_closed(&m, 20000, &o);                       /* 1 s */
+        sd_signals_t s;
+        sd_drive_signals(&D, &s);
+        TEST_ASSERT_EQUAL_UINT32(0, s.faults);
+        /* BP-PID's incremental form with time-varying gains leaves an offset that only
+         * its integral removes (slowly): wider window */
+        TEST_ASSERT_INT_WITHIN(ctrl ? 60 : 20, 10000, s.pos_act_um);
+        TEST_ASSERT_INT_WITHIN(300, 0, s.iq_ma);
+        TEST_ASSERT_EQUAL_UINT8(ctrl, s.posctrl);
+    }
+}
+
+static void test_quick_stop_and_velocity_mode(void)
+{
+    fresh();
+    motor_t m = { 0, 0, 0, 0 };
+    sd_tick_out_t o;
+    run_closed(&m, 10, &o);
+    sd_drive_enable(&D, true);
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_mode(&D, SD_MODE_VELOCITY));
+    sd_drive_set_velocity_um_s(&D, 20000);               /* 20 mm/s */
+    run_closed(&m, 10000, &o);
+    sd_signals_t s;
+    sd_drive_signals(&D, &s);
+    TEST_ASSERT_INT_WITHIN(1500, 20000, s.vel_act_um_s);
+    sd_drive_quick_stop(&D, 200000);                     /* 0.2 m/s^2 -> 0.1 s */
+    run_closed(&m, 6000, &o);
+    sd_drive_signals(&D, &s);
+    TEST_ASSERT_INT_WITHIN(1000, 0, s.vel_act_um_s);
+    TEST_ASSERT_EQUAL_UINT32(0, s.faults);
+    /* back to CSP: bumpless, reference = actual */
+    sd_drive_set_mode(&D, SD_MODE_POSITION);
+    run_closed(&m, 40, &o);
+    sd_drive_signals(&D, &s);
+    TEST_ASSERT_INT_WITHIN(50, s.pos_act_um, s.pos_ref_um);
+}
+
+static void test_posctrl_switch_bumpless_and_weights(void)
+{
+    fresh();
+    motor_t m = { 0, 0, 0, 0 };
+    sd_tick_out_t o;
+    run_closed(&m, 10, &o);
+    sd_drive_enable(&D, true);
+    sd_drive_set_position_um(&D, 20000, 0, 2000000);
+    run_closed(&m, 4000, &o);
+    sd_signals_t a, b;
+    sd_drive_signals(&D, &a);
+    sd_drive_set_posctrl(&D, SD_POSCTRL_BPPID);
+    run_closed(&m, 20, &o);
+    sd_drive_signals(&D, &b);
+    TEST_ASSERT_INT_WITHIN(3000, a.speed_ref_mrad_s, b.speed_ref_mrad_s);
+    int32_t w[35];
+    TEST_ASSERT_EQUAL_UINT32(35, sd_drive_bp_weights(&D, w, 35));
+    TEST_ASSERT_EQUAL_UINT32(10, sd_drive_bp_weights(&D, w, 10));
+    sd_drive_set_bp_learning(&D, false);
+    TEST_ASSERT_EQUAL_UINT8(0, D.bp.learn);
+}
+
+static void test_garbage_inputs_never_crash(void)
+{
+    fresh();
+    sd_tick_out_t o;
+    uint32_t st = 42;
+    sd_drive_enable(&D, true);
+    for (int k = 0; k < 200000; k++) {
+        st ^= st << 13; st ^= st >> 17; st ^= st << 5;
+        tick((uint16_t)(st & 0xFFFF), (uint16_t)(st >> 16), (uint16_t)(st * 7u), st * 2654435761u, &o);
+        for (int j = 0; j < 3; j++) TEST_ASSERT_TRUE(o.duty_q15[j] <= 32768);
+        if (k % 1000 == 0) { sd_drive_fault_reset(&D); sd_drive_enable(&D, true); }
+    }
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    RUN_TEST(test_size_and_defaults);
+    RUN_TEST(test_config_rejected);
+    RUN_TEST(test_disabled_outputs_off_and_enable);
+    RUN_TEST(test_enable_takes_actual_position);
+    RUN_TEST(test_setpoint_range);
+    RUN_TEST(test_overcurrent_latches_and_resets);
+    RUN_TEST(test_vbus_overspeed_stroke);
+    RUN_TEST(test_following_error);
+    RUN_TEST(test_closed_loop_step_pid_and_bppid);
+    RUN_TEST(test_quick_stop_and_velocity_mode);
+    RUN_TEST(test_posctrl_switch_bumpless_and_weights);
+    RUN_TEST(test_garbage_inputs_never_crash);
+    return UNITY_END();
+}
