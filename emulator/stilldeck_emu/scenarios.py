@@ -229,3 +229,98 @@ def make_scenario(name: str, *, seed: int = 0, hs=None, tp=None, heading_deg=Non
     scen.amplitude = amplitude
     scen.noise_std = tuple(f * a for f, a in zip(frac, amplitude))
     return scen
+
+
+# -- figures for docs and reports -------------------------------------------------
+def summarize(name: str, *, duration_s: float = 3600.0, seed: int = 0, sensor: str = "ideal",
+              estimator_s: float = 120.0) -> dict:
+    """Peak and RMS deck motion over [0, duration_s] (50 Hz), the compensating
+    legs' range and speed, and the estimator's lag, noise gain and measured
+    error over estimator_s of sensor samples (sensor seed = seed)."""
+    from . import stewart  # the emulator's inverse kinematics (Table 1 geometry)
+
+    if not (math.isfinite(duration_s) and duration_s > 0 and math.isfinite(estimator_s) and estimator_s > 0):
+        raise ValueError("durations must be positive numbers of seconds")
+    sc = make_scenario(name, seed=seed, sensor=sensor)
+    t = np.arange(0.0, duration_s, 0.02)
+    m = sc.deck_motion(t)
+    legs = stewart.compensating_leg_lengths(m.heave_m, m.roll_rad, m.pitch_rad)
+    leg_v = np.abs(np.diff(legs, axis=0)) / 0.02
+    scale = (1e3, math.degrees(1.0), math.degrees(1.0))
+    keys = ("heave_mm", "roll_deg", "pitch_deg")
+    series = (m.heave_m, m.roll_rad, m.pitch_rad)
+    out = {"scenario": name, "seed": seed, "sensor": sensor, "duration_s": duration_s,
+           "params": sc.describe(),
+           "peak": {k: float(np.max(np.abs(x)) * s) for k, x, s in zip(keys, series, scale)},
+           "rms": {k: float(np.sqrt(np.mean(x**2)) * s) for k, x, s in zip(keys, series, scale)},
+           "legs_mm": {"min": float(1e3 * legs.min()), "max": float(1e3 * legs.max()),
+                       "limits": [326.0, 526.0], "max_speed_mm_s": float(1e3 * leg_v.max())}}
+    est = sc.make_estimator()
+    sen = sc.make_sensor(seed)
+    te = np.arange(0.0, estimator_s, 1.0 / sen.rate_hz)
+    me = sc.deck_motion(te)
+    y = np.array(sen.measure(te, me))
+    filt = np.empty((te.size, 3))
+    for i in range(te.size):
+        est.update(te[i], y[0, i], y[1, i], y[2, i])
+        filt[i] = est.predict(0.0)[:3]
+    late = te >= min(20.0, estimator_s / 2)
+    truth = (me.heave_m, me.roll_rad, me.pitch_rad)
+    out["estimator"] = {
+        "model": f"Kalman, {est.omega.shape[1]} band(s) x {est.stages} cascaded oscillators + level, "
+                 f"steady-state gain, {sen.rate_hz:g} Hz",
+        "sensor_latency_ms": 1e3 * sen.latency_s,
+    }
+    for d, k in enumerate(keys):
+        w = est.dominant_omega(d)
+        raw = float(np.sqrt(np.mean((y[d, late] - truth[d][late]) ** 2)) * scale[d])
+        err = float(np.sqrt(np.mean((filt[late, d] - truth[d][late]) ** 2)) * scale[d])
+        out["estimator"][k.split("_")[0]] = {
+            "dominant_period_s": 2 * math.pi / w, "lag_ms_at_dominant": 1e3 * est.lag_s(d, w),
+            "white_noise_gain": est.noise_gain(d),
+            "measured_error_rms": raw, "estimate_error_rms": err, "unit": k.split("_")[1]}
+    return out
+
+
+def main(argv=None) -> int:
+    """python -m stilldeck_emu.scenarios: print the figures of docs/ship-motion.md."""
+    import argparse
+    import json
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m stilldeck_emu.scenarios",
+                                 description="Deck motion, leg range and estimator figures of the four cases.")
+    ap.add_argument("--scenario", choices=SCENARIOS, action="append",
+                    help="case (repeatable; default all four)")
+    ap.add_argument("--duration", type=float, default=3600.0, help="record length, s (default 3600)")
+    ap.add_argument("--seed", type=int, default=0, help="sea and sensor seed (default 0)")
+    ap.add_argument("--sensor", choices=SENSORS, default="ideal")
+    ap.add_argument("--json", action="store_true", help="one JSON object per case")
+    args = ap.parse_args(argv)
+    try:
+        for name in args.scenario or SCENARIOS:
+            s = summarize(name, duration_s=args.duration, seed=args.seed, sensor=args.sensor)
+            if args.json:
+                print(json.dumps(s, default=float))
+                continue
+            print(f"{name} (seed {args.seed}, {args.duration:g} s, sensor {args.sensor})")
+            for k in ("heave_mm", "roll_deg", "pitch_deg"):
+                print(f"  {k:10s} peak {s['peak'][k]:8.3f}  rms {s['rms'][k]:8.3f}")
+            lg = s["legs_mm"]
+            print(f"  legs {lg['min']:.1f}..{lg['max']:.1f} mm (limits 326..526), "
+                  f"max leg speed {lg['max_speed_mm_s']:.0f} mm/s")
+            e = s["estimator"]
+            print(f"  estimator: {e['model']}")
+            for d in ("heave", "roll", "pitch"):
+                x = e[d]
+                print(f"    {d:5s} lag {x['lag_ms_at_dominant']:6.2f} ms at {x['dominant_period_s']:.2f} s, "
+                      f"noise gain {x['white_noise_gain']:.3f}, error {x['measured_error_rms']:.4g} -> "
+                      f"{x['estimate_error_rms']:.4g} {x['unit']} rms")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

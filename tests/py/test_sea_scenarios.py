@@ -153,3 +153,14 @@ def test_describe_states_the_assumptions():
     assert d["vessel"]["block_coefficient"] == 0.65
     assert d["vessel"]["roll_period_s"] == 6.0 and d["vessel"]["gm_t_m"] == 1.0
     assert d["noise_std"]["heave_mm"] == pytest.approx(0.1 * 2 * d["std"]["heave_mm"])
+
+
+@pytest.mark.timeout(60)
+def test_figures_command(capsys):
+    assert S.main(["--scenario", "irregular-noise", "--duration", "60", "--json"]) == 0
+    import json
+    d = json.loads(capsys.readouterr().out)
+    assert d["legs_mm"]["min"] > 326 and d["legs_mm"]["max"] < 526
+    assert d["estimator"]["heave"]["estimate_error_rms"] < 0.2 * d["estimator"]["heave"]["measured_error_rms"]
+    assert S.main(["--scenario", "regular", "--duration", "-5"]) == 2
+    assert "durations must be positive" in capsys.readouterr().err
