@@ -123,7 +123,8 @@ void sd_node_update(sd_node_t *n)
         in.fault = n->sig.faults != 0u || n->comm_fault || n->enable_fault;
         in.standstill = n->standstill_us >= SD_NODE_STANDSTILL_US;
         act = co_ds402_step(&n->ds402, &in);
-        if (n->ds402.state == DS402_FAULT_REACTION_ACTIVE && before != DS402_FAULT_REACTION_ACTIVE) {
+        if ((n->ds402.state == DS402_FAULT_REACTION_ACTIVE || n->ds402.state == DS402_FAULT)
+            && before != DS402_FAULT_REACTION_ACTIVE && before != DS402_FAULT) {
             n->co.ram.fault_info_faults_at_trip = n->sig.faults;
             n->co.ram.fault_info_trip_count++;
         }

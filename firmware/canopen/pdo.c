@@ -67,6 +67,7 @@ static void configure(co_t *co, bool tx, uint8_t i)
     for (k = 0; k < sizeof(*p); k++) ((uint8_t *)p)[k] = 0;
     p->type = type;
     p->can_id = (uint16_t)(cobid & 0x7FFu);
+    p->inhibit_us = 0x80000000u;          /* the first event transmission is not inhibited */
     if (cobid & COBID_INVALID) return;
     if (resolve_all(co, tx, n, map, p)) { p->nmap = 0; p->len = 0; return; }
     p->valid = 1;
