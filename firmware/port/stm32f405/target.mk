@@ -68,7 +68,7 @@ $(TGT_BUILD)/%.hex: $(TGT_BUILD)/%.elf
 TGT_IMAGES := $(TGT_ELF) $(TGT_ELF:.elf=.bin) $(TGT_ELF:.elf=.hex) \
   $(TGT_BOOT_ELF) $(TGT_BOOT_ELF:.elf=.bin) $(TGT_BOOT_ELF:.elf=.hex)
 
-.PHONY: target tgt-images flash test-qemu-boot test-qemu-bitexact bench-target-m4
+.PHONY: target tgt-images flash test-qemu-boot test-qemu-bitexact
 target: tgt-images
 	@$(TGT_SIZE) $(TGT_BOOT_ELF) $(TGT_ELF)
 tgt-images: $(TGT_IMAGES)
@@ -93,4 +93,5 @@ test-qemu-boot: $(TGT_IMAGES)
 TEST_LATE_TARGETS += test-qemu-boot
 
 -include tests/qemu/qemu.mk
+-include tools/bench-target/bench.mk
 -include $(shell find $(TGT_OBJDIR) -name '*.d' 2>/dev/null)

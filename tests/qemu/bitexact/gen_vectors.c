@@ -5,7 +5,8 @@
  * noise), with a command script: enable, CSP moves, PID -> BP-PID, learning
  * off/on, a velocity phase, an ADC spike (overcurrent fault), fault reset,
  * re-enable, a bus dip, quick stop. The module sections are seeded random
- * sequences that also reach the clamps. Usage: gen_vectors OUT [TICKS]. */
+ * sequences that also reach the clamps. Usage: gen_vectors OUT [TICKS [bench]]
+ * (bench: only a drive section, BP-PID on from tick 20, for make bench-target). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -43,9 +44,17 @@ static uint16_t adc_clamp(double v)
     return (uint16_t)(x < 0 ? 0 : x > 4095 ? 4095 : x);
 }
 
-static void gen_drive(uint32_t ticks)
+/* The bench-target replay: BP-PID from the start, a CSP move, so every
+ * position-loop tick runs the network with learning on. */
+static const ev_t g_bench_script[] = {
+    {10, BX_CMD_ENABLE, 0, 0, 0},
+    {20, BX_CMD_POSCTRL, SD_POSCTRL_BPPID, 0, 0},
+    {40, BX_CMD_POSITION, 20000, 0, 300000},
+};
+
+static void gen_drive(uint32_t ticks, int bench)
 {
-    const ev_t script[] = {
+    static const ev_t check_script[] = {
         {200, BX_CMD_ENABLE, 0, 0, 0},
         {400, BX_CMD_POSITION, 20000, 0, 300000},
         {6000, BX_CMD_POSITION, -15000, -50000, 400000},
@@ -70,7 +79,9 @@ static void gen_drive(uint32_t ticks)
         {37100, BX_CMD_ENABLE, 0, 0, 0},
         {37200, BX_CMD_POSITION, 10000, 0, 100000},
     };
-    const size_t nev = sizeof script / sizeof script[0];
+    const ev_t *script = bench ? g_bench_script : check_script;
+    const size_t nev = bench ? sizeof g_bench_script / sizeof g_bench_script[0]
+                             : sizeof check_script / sizeof check_script[0];
     sd_drive_t *d = malloc(sd_drive_size());   /* malloc is 16-byte aligned on the host */
     sd_drive_config_t cfg;
     sd_drive_default_config(&cfg);
@@ -93,11 +104,11 @@ static void gen_drive(uint32_t ticks)
         double ia = ialpha, ib = -0.5 * ialpha + 0.8660254037844386 * ibeta;
         double cnt_per_ma = 2048.0 / cfg.i_fullscale_ma;
         double vb = vbus_mv;
-        if (k >= 36000 && k < 36400) vb = 0.5 * cfg.vbus_min_mv;
+        if (!bench && k >= 36000 && k < 36400) vb = 0.5 * cfg.vbus_min_mv;
         uint16_t adc_ia = adc_clamp(2048.0 + ia * cnt_per_ma + rnd_range(-3, 3));
         uint16_t adc_ib = adc_clamp(2048.0 + ib * cnt_per_ma + rnd_range(-3, 3));
         uint16_t adc_vb = adc_clamp(vb * 4096.0 / cfg.vbus_fullscale_mv + rnd_range(-2, 2));
-        if (k == 29000) adc_ia = 4095;
+        if (!bench && k == 29000) adc_ia = 4095;
         uint32_t cmd = 0;
         int32_t a0 = 0, a1 = 0, a2 = 0;
         if (e < nev && script[e].tick == k) {
@@ -190,17 +201,20 @@ int main(int argc, char **argv)
         return 2;
     }
     uint32_t ticks = argc > 2 ? (uint32_t)strtoul(argv[2], NULL, 0) : 40000u;
+    int bench = argc > 3 && strcmp(argv[3], "bench") == 0;
     g_out = fopen(argv[1], "wb");
     if (!g_out) {
         perror(argv[1]);
         return 1;
     }
     put(BX_MAGIC); put(BX_VERSION);
-    gen_drive(ticks);
-    gen_pid(5000);
-    gen_bppid(5000);
-    gen_foc(5000);
-    gen_speed(5000);
+    gen_drive(ticks, bench);
+    if (!bench) {
+        gen_pid(5000);
+        gen_bppid(5000);
+        gen_foc(5000);
+        gen_speed(5000);
+    }
     put(BX_END);
     return fclose(g_out) == 0 ? 0 : 1;
 }

@@ -1,0 +1,236 @@
+/* Cortex-M4 instruction-count bench, run under QEMU with an execution trace
+ * (-d exec,nochain -singlestep: one trace line per executed instruction).
+ * Every measured call sits between a begin marker bm_<name>() and bm_end();
+ * count_trace.py counts the trace lines between the two and subtracts the
+ * empty-region baseline (bm_empty). Built from the target image's objects
+ * and flags; the 20 kHz interrupt is the real ADC_IRQHandler (isr.c), pended
+ * through NVIC STIR, fed from recorded inputs (QEMU models neither the ADC
+ * injected group nor TIM1, so the port's read callbacks return the recorded
+ * samples instead of the registers - the same number of calls and stores). */
+#include <stdint.h>
+#include <stdbool.h>
+#include "f405_regs.h"
+#include "hx_io.h"
+#include "bx_format.h"
+#include "isr.h"
+#include "pwm.h"
+#include "drive_api.h"
+#include "drive.h"
+#include "fixmath.h"
+#include "foc.h"
+#include "speed.h"
+#include "pid.h"
+#include "bppid.h"
+#if TGT_HAVE_NODE
+#include "node_api.h"
+#endif
+
+#define MARK(name) __attribute__((noinline, noipa)) void bm_##name(void); \
+    __attribute__((noinline, noipa)) void bm_##name(void) { __asm volatile("" ::: "memory"); }
+MARK(empty)
+MARK(end)
+MARK(foc)
+MARK(speed)
+MARK(pid)
+MARK(bppid)
+MARK(isr_foc)       /* 20 kHz IRQ, current loop only */
+MARK(isr_speed)     /* ... with the speed loop (every speed_div ticks) */
+MARK(isr_pos)       /* ... with speed and position (BP-PID) loops: the worst case */
+MARK(isr_empty)     /* STIR of a disabled IRQ: the pend sequence without a handler */
+MARK(co_nmt)
+MARK(co_sdo)
+MARK(co_sync)
+MARK(co_rpdo)
+MARK(co_idle)
+
+int main(void);
+
+static uint32_t g_rng = 0xC0FFEEu;
+static int32_t rnd(int32_t lo, int32_t hi)
+{
+    g_rng ^= g_rng << 13;
+    g_rng ^= g_rng >> 17;
+    g_rng ^= g_rng << 5;
+    return lo + (int32_t)(g_rng % (uint32_t)(hi - lo + 1));
+}
+
+/* CANopen frames: rx + process (1 ms) + draining the replies; data NULL = no frame. */
+
+/* ---- recorded inputs for the interrupt ------------------------------------ */
+static sd_tick_in_t g_in;
+static void b_read_adc(void *ctx, uint16_t *ia, uint16_t *ib, uint16_t *vbus)
+{
+    (void)ctx;
+    *ia = g_in.adc_ia;
+    *ib = g_in.adc_ib;
+    *vbus = g_in.adc_vbus;
+}
+static uint32_t b_read_encoder(void *ctx) { (void)ctx; return g_in.enc_count; }
+static void b_write_pwm(void *ctx, const uint16_t duty_q15[3], bool enable)
+{
+    (void)ctx;
+    tgt_pwm_write(duty_q15, enable);
+}
+
+static uint64_t g_drive_mem[512];
+static volatile int32_t g_sink;
+
+static void fail(const char *m)
+{
+    hx_log("bench: ");
+    hx_log(m);
+    hx_log("\n");
+    hx_exit(1);
+}
+
+static uint32_t rd(int h)
+{
+    uint32_t w;
+    if (hx_read(h, &w, 4) != 4) fail("vector file truncated");
+    return w;
+}
+
+static void bench_modules(void)
+{
+    sd_foc_t f;
+    sd_foc_init(&f, 3603030, 749430195, 50);
+    for (int k = 0; k < 200; k++) {
+        int32_t ia = rnd(-15000, 15000), ib = rnd(-15000, 15000), vbus = rnd(250000, 350000);
+        uint16_t th = (uint16_t)rnd(0, 65535);
+        int32_t iq = rnd(-10000, 10000);
+        uint32_t inv = fm_recip_q40((uint32_t)vbus);
+        bm_foc();
+        sd_foc_step(&f, ia, ib, th, vbus, inv, 0, iq);
+        bm_end();
+    }
+    sd_speed_t s;
+    sd_speed_init(&s, 4688, 736384, 200);
+    for (int k = 0; k < 200; k++) {
+        int32_t ref = rnd(-150000, 150000), act = rnd(-150000, 150000);
+        bm_speed();
+        g_sink = sd_speed_step(&s, ref, act, 10000);
+        bm_end();
+    }
+    sd_pid_t p;
+    sd_pid_init(&p, 14745600, 2457600, 491520, 1000, 8000);
+    for (int k = 0; k < 200; k++) {
+        int32_t e = rnd(-300000, 300000);
+        bm_pid();
+        g_sink = sd_pid_step(&p, e, 150 << 16);
+        bm_end();
+    }
+    sd_bppid_t b;
+    const int32_t scale[3] = {29491200, 4915200, 983040};
+    sd_bppid_init(&b, scale, 6554, 19661, 1, 1000, 8000);
+    int32_t r = 0, y = 0;
+    for (int k = 0; k < 200; k++) {
+        r += rnd(-30000, 30000);
+        y += (r - y) / 8 + rnd(-2000, 2000);
+        bm_bppid();
+        g_sink = sd_bppid_step(&b, r, y, 150 << 16);
+        bm_end();
+    }
+}
+
+static void bench_isr(void)
+{
+    static sd_port_t port;
+    port.read_adc = b_read_adc;
+    port.read_encoder = b_read_encoder;
+    port.write_pwm = b_write_pwm;
+    sd_drive_config_t cfg;
+    sd_drive_default_config(&cfg);
+    sd_drive_t *d = (sd_drive_t *)(void *)g_drive_mem;
+    if (sd_drive_size() > sizeof g_drive_mem || sd_drive_init(d, &cfg) != SD_OK) fail("drive init");
+    (void)tgt_pwm_init(20000u, 500u);       /* TIM1 absent under QEMU: compare writes go nowhere */
+    tgt_isr_ctl.port = &port;
+    tgt_isr_ctl.drive = d;
+    NVIC_IPR_BYTE(IRQ_ADC) = 0x10u;
+    REG32(NVIC_ISER(IRQ_ADC / 32)) = 1u << (IRQ_ADC % 32);
+
+    int h = hx_open_read("bench_vectors.bin");
+    if (h < 0) fail("cannot open bench_vectors.bin");
+    if (rd(h) != BX_MAGIC || rd(h) != BX_VERSION || rd(h) != BX_DRIVE) fail("bad bench vectors");
+    uint32_t n = rd(h);
+    for (uint32_t k = 0; k < n; k++) {
+        g_in.adc_ia = (uint16_t)rd(h);
+        g_in.adc_ib = (uint16_t)rd(h);
+        g_in.adc_vbus = (uint16_t)rd(h);
+        g_in.enc_count = rd(h);
+        uint32_t cmd = rd(h);
+        int32_t a0 = (int32_t)rd(h), a1 = (int32_t)rd(h), a2 = (int32_t)rd(h);
+        if (cmd == BX_CMD_ENABLE) (void)sd_drive_enable(d, true);
+        else if (cmd == BX_CMD_POSCTRL) (void)sd_drive_set_posctrl(d, (sd_posctrl_t)a0);
+        else if (cmd == BX_CMD_POSITION) (void)sd_drive_set_position_um(d, a0, a1, (uint32_t)a2);
+        /* which loops this tick runs: the drive's own decimation counters (drive.h) */
+        if (d->pos_cnt + 1u >= cfg.pos_div) bm_isr_pos();
+        else if (d->speed_cnt + 1u >= cfg.speed_div) bm_isr_speed();
+        else bm_isr_foc();
+        REG32(NVIC_STIR) = IRQ_ADC;
+        __asm volatile("dsb\n isb" ::: "memory");
+        bm_end();
+        if (k % 64u == 0u) {
+            bm_isr_empty();
+            REG32(NVIC_STIR) = 60u;          /* DMA2 stream 4: never enabled */
+            __asm volatile("dsb\n isb" ::: "memory");
+            bm_end();
+        }
+    }
+    hx_close(h);
+    sd_signals_t s;
+    sd_drive_signals(d, &s);
+    if (!s.enabled || s.posctrl != SD_POSCTRL_BPPID || s.faults) fail("replay did not stay enabled in BP-PID");
+}
+
+#if TGT_HAVE_NODE
+static uint64_t g_node_mem[2048];
+
+static void co_frame(void (*mark)(void), sd_node_t *n, uint32_t id, uint8_t dlc, const uint8_t *data)
+{
+    sd_can_frame_t f = {.id = id, .dlc = dlc, .rtr = 0};
+    for (uint32_t i = 0; i < 8u; i++) f.data[i] = i < dlc ? data[i] : 0u;
+    sd_can_frame_t tx;
+    mark();
+    if (data) (void)sd_node_rx(n, &f);
+    sd_node_process(n, 1000u);
+    while (sd_node_tx_pop(n, &tx)) {
+    }
+    bm_end();
+}
+
+static void bench_canopen(void)
+{
+    sd_node_t *n = (sd_node_t *)(void *)g_node_mem;
+    if (sd_node_size() > sizeof g_node_mem || sd_node_init(n, 1u, 0) != SD_OK) fail("node init");
+    sd_can_frame_t tx;
+    while (sd_node_tx_pop(n, &tx)) {
+    }
+    const uint8_t nmt_start[2] = {0x01, 0x01};
+    co_frame(bm_co_nmt, n, 0x000u, 2u, nmt_start);
+    for (int k = 0; k < 50; k++) {
+        /* SDO expedited upload of 0x6041 statusword / 0x6064 position actual */
+        const uint8_t up[8] = {0x40, 0x41, 0x60, 0x00, 0, 0, 0, 0};
+        const uint8_t up2[8] = {0x40, 0x64, 0x60, 0x00, 0, 0, 0, 0};
+        co_frame(bm_co_sdo, n, 0x601u, 8u, (k & 1) ? up2 : up);
+        co_frame(bm_co_sync, n, 0x080u, 0u, up);
+        const uint8_t rpdo[8] = {0x0F, 0x00, (uint8_t)k, 0x10, 0, 0, 0, 0};
+        co_frame(bm_co_rpdo, n, 0x201u, 8u, rpdo);
+        co_frame(bm_co_idle, n, 0u, 0u, 0);
+    }
+}
+#endif
+
+int main(void)
+{
+    for (int k = 0; k < 32; k++) {
+        bm_empty();
+        bm_end();
+    }
+    bench_modules();
+    bench_isr();
+#if TGT_HAVE_NODE
+    bench_canopen();
+#endif
+    hx_log("bench: done\n");
+    hx_exit(0);
+}

@@ -1,0 +1,140 @@
+#!/usr/bin/env python3
+"""Cortex-M4 instructions per call, counted from QEMU's execution trace.
+
+Runs the bench image (bench_main.c) on -M netduinoplus2 with
+`-d exec,nochain -singlestep` (one trace line per executed guest instruction,
+QEMU 7.2), streams the trace through a pipe and counts the lines between each
+begin marker bm_<name> and bm_end. The empty-region baseline (bm_empty) is
+subtracted, so a figure is: argument set-up + call + body + return. The IRQ
+figures subtract the pend sequence (bm_isr_empty: the same STIR write for a
+disabled IRQ), leaving the handler from its first to its last instruction.
+Prints one JSON line per metric (stdout) and a table (stderr)."""
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+METRICS = [
+    # marker, metric name, budget (instructions) or None, what
+    ("foc", "foc_tick", 250, "sd_foc_step: Clarke, Park, 2 PI, circle limit, inverse Park, SVPWM"),
+    ("speed", "speed_step", None, "sd_speed_step: speed PI"),
+    ("pid", "pid_step", None, "sd_pid_step: position PID with filtered D"),
+    ("bppid", "bppid_step", 600, "sd_bppid_step: 3-5-3 network forward + learning + incremental PID"),
+    ("isr_foc", "isr_current_only", None, "ADC IRQ, current loop only"),
+    ("isr_speed", "isr_with_speed", None, "ADC IRQ, current + speed loop"),
+    ("isr_pos", "isr_with_speed_pos", None, "ADC IRQ, current + speed + BP-PID position loop"),
+    ("co_nmt", "canopen_nmt_start", None, "NMT start: rx + process + tx drain"),
+    ("co_sdo", "canopen_sdo_upload", None, "SDO expedited upload: rx + process + reply"),
+    ("co_sync", "canopen_sync", None, "SYNC: rx + process + TPDOs"),
+    ("co_rpdo", "canopen_rpdo", None, "RPDO1: rx + process"),
+    ("co_idle", "canopen_process_idle", None, "sd_node_process(1 ms), no frame"),
+]
+ISR_BUDGET = 840
+
+
+def markers(nm, elf):
+    out = subprocess.run([nm, elf], capture_output=True, text=True, check=True, timeout=30).stdout
+    addr = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2].startswith("bm_"):
+            addr[int(parts[0], 16) & ~1] = parts[2][3:]
+    return addr
+
+
+def run(args, addr):
+    end = next(a for a, n in addr.items() if n == "end")
+    begins = {a: n for a, n in addr.items() if n != "end"}
+    cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-serial", "none",
+           "-semihosting-config", "enable=on,target=native", "-kernel", args.boot,
+           "-device", f"loader,file={args.elf}", "-d", "exec,nochain", "-singlestep", "-D", "/dev/stdout"]
+    counts = {}
+    prof = {}
+    cur, n, lines = None, 0, 0
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=args.workdir)
+    t0 = time.monotonic()
+    tail = []
+    for line in proc.stdout:
+        if not line.startswith(b"Trace"):
+            tail.append(line)
+            continue
+        lines += 1
+        b = line.find(b"/")
+        pc = int(line[b + 1:b + 9], 16)
+        if cur is not None:
+            if pc == end:
+                counts.setdefault(cur, []).append(n)
+                cur = None
+            else:
+                n += 1
+                if cur == args.profile:
+                    sym = line.rsplit(b" ", 1)[-1].strip().decode("latin-1") or "?"
+                    prof[sym] = prof.get(sym, 0) + 1
+        elif pc in begins:
+            cur, n = begins[pc], 0
+        if time.monotonic() - t0 > args.timeout:
+            proc.kill()
+            sys.exit("bench-target: timeout")
+    err = proc.stderr.read().decode("latin-1")
+    rc = proc.wait(timeout=30)
+    text = b"".join(tail).decode("latin-1") + err
+    if rc != 0 or "bench: done" not in text:
+        sys.exit(f"bench-target: bench image failed (rc {rc}): {text.strip()}")
+    if args.profile:
+        calls = len(counts.get(args.profile, [])) or 1
+        print(f"profile of {args.profile} ({calls} calls), instructions per call by function:", file=sys.stderr)
+        for sym, c in sorted(prof.items(), key=lambda kv: -kv[1]):
+            print(f"  {c / calls:9.1f}  {sym}", file=sys.stderr)
+    return counts, lines, time.monotonic() - t0
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--qemu", default="qemu-system-arm")
+    ap.add_argument("--nm", default="arm-none-eabi-nm")
+    ap.add_argument("--boot", required=True)
+    ap.add_argument("--elf", required=True)
+    ap.add_argument("--workdir", required=True, help="directory holding bench_vectors.bin")
+    ap.add_argument("--timeout", type=float, default=300.0)
+    ap.add_argument("--profile", metavar="MARKER", help="also print instructions per function inside "
+                    "the regions of one marker (foc, bppid, isr_pos, co_sdo, ...)")
+    args = ap.parse_args()
+    addr = markers(args.nm, args.elf)
+    counts, lines, secs = run(args, addr)
+    base = statistics.median(counts["empty"])
+    isr_base = statistics.median(counts.get("isr_empty", [base]))
+    rows = []
+    for mark, metric, budget, what in METRICS:
+        if mark not in counts:
+            continue
+        sub = isr_base if mark.startswith("isr_") else base
+        v = [c - sub for c in counts[mark]]
+        row = {"bench": "target-m4", "metric": metric, "unit": "instructions", "calls": len(v),
+               "mean": round(statistics.mean(v), 1), "min": min(v), "max": max(v), "what": what}
+        if budget is not None:
+            row["budget"] = budget
+            row["within_budget"] = max(v) <= budget
+        rows.append(row)
+    isr = [r for r in rows if r["metric"].startswith("isr_")]
+    if isr:
+        worst = max(isr, key=lambda r: r["max"])
+        rows.append({"bench": "target-m4", "metric": "isr_20khz_worst", "unit": "instructions",
+                     "max": worst["max"], "from": worst["metric"], "budget": ISR_BUDGET,
+                     "within_budget": worst["max"] <= ISR_BUDGET,
+                     "what": "worst ADC IRQ over the replay; budget 10 % of 8400 cycles at 168 MHz"})
+    for r in rows:
+        print(json.dumps(r))
+    print(f"{'metric':24s} {'calls':>5s} {'mean':>8s} {'max':>6s} {'budget':>6s}", file=sys.stderr)
+    for r in rows:
+        print(f"{r['metric']:24s} {r.get('calls', ''):>5} {r.get('mean', ''):>8} {r['max']:>6} "
+              f"{r.get('budget', ''):>6} {'' if 'within_budget' not in r else ('ok' if r['within_budget'] else 'OVER')}",
+              file=sys.stderr)
+    print(f"bench-target: {lines} traced instructions in {secs:.1f} s "
+          f"(baseline {base}, IRQ pend sequence {isr_base})", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
