@@ -132,17 +132,97 @@ def stuff(bits: list[int]) -> list[int]:
 _TAIL_BITS = 1 + 1 + 1 + 7 + IFS_BITS
 
 
-@functools.lru_cache(maxsize=8192)
-def _frame_bits_cached(can_id: int, data: bytes, rtr: bool, extended: bool, dlc: int) -> tuple[int, int]:
-    raw = stuffable_bits(CanFrame(can_id, data, rtr, extended, dlc))
+def frame_bits_reference(frame: CanFrame) -> tuple[int, int]:
+    """Readable reference of :func:`frame_bits`: build the bits, stuff them, count."""
+    raw = stuffable_bits(frame)
     stuffed = len(stuff(raw))
     return stuffed + _TAIL_BITS, stuffed - len(raw)
 
 
+def _crc15_table():
+    tab = []
+    for i in range(256):
+        crc = i << 7
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x4599) & 0x7FFF if crc & 0x4000 else (crc << 1) & 0x7FFF
+        tab.append(crc)
+    return tab
+
+
+_CRC_TAB = _crc15_table()
+
+
+def _crc15_fast(head: int, head_bits: int, data: bytes) -> int:
+    """CRC-15 of ``head_bits`` bits of ``head`` (MSB first) followed by ``data``
+    (bytes, MSB first): bitwise for the head, table-driven for the bytes."""
+    crc = 0
+    for i in range(head_bits - 1, -1, -1):
+        nxt = ((head >> i) & 1) ^ (crc >> 14)
+        crc = (crc << 1) & 0x7FFF
+        if nxt:
+            crc ^= 0x4599
+    tab = _CRC_TAB
+    for byte in data:
+        crc = tab[((crc >> 7) ^ byte) & 0xFF] ^ ((crc << 8) & 0x7FFF)
+    return crc
+
+
+def _count_stuff(bitstr: str) -> int:
+    """Stuff bits CAN inserts into ``bitstr`` ('0'/'1'): find the first run of
+    5 equal bits, insert the complement after it, search on from the stuff
+    bit (which may start the next run), using C-speed str.find."""
+    n, i = 0, 0
+    while True:
+        a, b = bitstr.find("00000", i), bitstr.find("11111", i)
+        if a < 0 and b < 0:
+            return n
+        p = a if b < 0 or (0 <= a < b) else b
+        bitstr = bitstr[:p + 5] + ("1" if bitstr[p] == "0" else "0") + bitstr[p + 5:]
+        n += 1
+        i = p + 5
+
+
+@functools.lru_cache(maxsize=4096)
+def _head_crc(head: int, head_bits: int) -> int:
+    return _crc15_fast(head, head_bits, b"")
+
+
+def _crc15_continue(crc: int, data: bytes) -> int:
+    tab = _CRC_TAB
+    for byte in data:
+        crc = tab[((crc >> 7) ^ byte) & 0xFF] ^ ((crc << 8) & 0x7FFF)
+    return crc
+
+
+def _frame_bits_fast(can_id: int, data: bytes, rtr: bool, extended: bool, dlc: int) -> tuple[int, int]:
+    if extended:
+        head = (((can_id >> 18) << 2 | 0b11) << 18 | (can_id & 0x3FFFF)) << 3 | (int(rtr) << 2)
+        head = head << 4 | dlc
+        head_bits = 1 + 11 + 2 + 18 + 3 + 4
+    else:
+        head = ((can_id << 3) | (int(rtr) << 2)) << 4 | dlc
+        head_bits = 1 + 11 + 3 + 4
+    payload = b"" if rtr else data
+    crc = _crc15_continue(_head_crc(head, head_bits), payload)
+    nbits = head_bits + 8 * len(payload) + 15
+    value = ((head << (8 * len(payload))) | int.from_bytes(payload, "big")) << 15 | crc
+    bitstr = format(value, "0%db" % nbits)
+    nstuff = _count_stuff(bitstr)
+    return nbits + nstuff + _TAIL_BITS, nstuff
+
+
+@functools.lru_cache(maxsize=4096)
+def _frame_bits_cached(can_id: int, data: bytes, rtr: bool, extended: bool, dlc: int) -> tuple[int, int]:
+    return _frame_bits_fast(can_id, data, rtr, extended, dlc)
+
+
 def frame_bits(frame: CanFrame) -> tuple[int, int]:
     """(total bits on the wire including the 3-bit intermission, stuff bits)
-    for this exact frame."""
-    return _frame_bits_cached(frame.can_id, frame.data, frame.rtr, frame.extended, frame.dlc)
+    for this exact frame (fast path; :func:`frame_bits_reference` is the
+    readable model it is tested against)."""
+    if len(frame.data) <= 2:   # SYNC, NMT, heartbeats, controlwords: few patterns, cache them
+        return _frame_bits_cached(frame.can_id, frame.data, frame.rtr, frame.extended, frame.dlc)
+    return _frame_bits_fast(frame.can_id, frame.data, frame.rtr, frame.extended, frame.dlc)
 
 
 def worst_case_bits(n_bytes: int, extended: bool = False) -> int:
@@ -203,6 +283,7 @@ class BusNode:
         self.bus, self.name, self.on_receive = bus, name, on_receive
         self.queue_kind, self.max_queue = queue, max_queue
         self._heap: list = []
+        self.t_min = None           # earliest queueing time among the queued frames
         self.tec = 0                # transmit error counter
         self.bus_off = False
         self._bus_off_until = None
@@ -221,14 +302,16 @@ class BusNode:
         seq = next(self.bus._seq)
         key = (arbitration_key(frame), seq) if self.queue_kind == "priority" else (seq,)
         heapq.heappush(self._heap, (key, _Pending(frame, t, seq)))
+        if self.t_min is None or t < self.t_min:
+            self.t_min = t
         return True
 
     def _head(self, t: float):
         """Head of the queue among frames queued at or before t (None if none)."""
         if not self._heap:
             return None
-        if self.queue_kind == "fifo":
-            p = self._heap[0][1]
+        p = self._heap[0][1]
+        if self.queue_kind == "fifo" or p.t_queued <= t:
             return p if p.t_queued <= t else None
         best = None
         for key, p in self._heap:
@@ -237,14 +320,19 @@ class BusNode:
         return None if best is None else best[1]
 
     def _earliest(self):
-        return min((p.t_queued for _, p in self._heap), default=None)
+        return self.t_min
 
     def _remove(self, pending: _Pending):
-        for i, (_, p) in enumerate(self._heap):
-            if p is pending:
-                self._heap.pop(i)
-                heapq.heapify(self._heap)
-                return
+        if self._heap[0][1] is pending:
+            heapq.heappop(self._heap)
+        else:
+            for i, (_, p) in enumerate(self._heap):
+                if p is pending:
+                    self._heap.pop(i)
+                    heapq.heapify(self._heap)
+                    break
+        if pending.t_queued == self.t_min:
+            self.t_min = min((p.t_queued for _, p in self._heap), default=None)
 
     @property
     def queued(self) -> int:
@@ -256,6 +344,7 @@ class BusNode:
 
     def clear_queue(self):
         self._heap.clear()
+        self.t_min = None
 
 
 class Injector:
@@ -314,6 +403,7 @@ class Pacer:
         self.late = 0
         self.max_lag = 0.0
         self.sum_lag = 0.0
+        self.last_sleep = 0.0
 
     def start(self, t_sim: float = 0.0):
         self.t0 = self.clock() - t_sim
@@ -325,8 +415,11 @@ class Pacer:
 
     def wait_until(self, t_sim: float) -> float:
         lag = self.wall() - t_sim
+        self.last_sleep = 0.0
         if lag < 0:
+            c = self.clock()
             self.sleep(-lag)
+            self.last_sleep = self.clock() - c
             lag = 0.0
         self.calls += 1
         if lag > 0.001:
@@ -363,6 +456,7 @@ class CanBus:
         self.log: list[Delivery] | None = [] if keep_log else None
         self.taps: list[Callable[[Delivery], None]] = []
         self._raw_errors: list[float] = []
+        self._any_bus_off = False
         self.reset_stats()
 
     # -- nodes -------------------------------------------------------------
@@ -381,6 +475,7 @@ class CanBus:
         ``auto_recover`` it comes back after 128 x 11 recessive bits."""
         node = self.nodes[name]
         node.bus_off = True
+        self._any_bus_off = True
         node.clear_queue()
         node._bus_off_until = (self.now + BUS_OFF_RECOVERY_BITS * self.bit_time) if auto_recover else None
 
@@ -444,8 +539,7 @@ class CanBus:
     # -- running -------------------------------------------------------------
     def _next_start(self):
         """Earliest time a transmission (or raw error frame) could start."""
-        cands = [nd._earliest() for nd in self.nodes.values() if not nd.bus_off]
-        cands = [c for c in cands if c is not None]
+        cands = [nd.t_min for nd in self.nodes.values() if nd.t_min is not None and not nd.bus_off]
         if self._raw_errors:
             cands.append(min(self._raw_errors))
         if not cands:
@@ -453,6 +547,9 @@ class CanBus:
         return max(self.free_at, min(cands))
 
     def _recoveries(self, t: float):
+        if not self._any_bus_off:
+            return
+        self._any_bus_off = any(nd.bus_off for nd in self.nodes.values())
         for nd in self.nodes.values():
             if nd.bus_off and nd._bus_off_until is not None and nd._bus_off_until <= t:
                 nd.bus_off, nd.tec, nd._bus_off_until = False, 0, None

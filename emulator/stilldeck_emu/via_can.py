@@ -39,8 +39,9 @@ PREROLL_S = 0.5
 class FirmwareNodes:
     """Firmware CANopen nodes (one per leg) attached to the emulated bus."""
 
-    def __init__(self, bus: CanBus, fw, node_ids=(1, 2, 3, 4, 5, 6)):
+    def __init__(self, bus: CanBus, fw, node_ids=(1, 2, 3, 4, 5, 6), filter: bool = True):
         self.bus = bus
+        self.filter = filter
         self.ffi, self.lib = fw
         self.node_ids = tuple(node_ids)
         self.nodes = {}            # node-ID -> sd_node_t *
@@ -67,10 +68,26 @@ class FirmwareNodes:
         self.ports[leg] = self.bus.attach(f"drive{leg}", self._receiver(node), max_queue=256)
         return lib.sd_node_drive(node)
 
+    @staticmethod
+    def accepts(node_id: int, can_id: int) -> bool:
+        """The acceptance filter of a drive's CAN controller: NMT, SYNC, its own
+        RPDOs and SDO requests (predefined connection set) and every heartbeat
+        (the consumer watches the master's). Saves the work of handing the
+        other nodes' PDOs to every drive; a drive whose PDO COB-IDs are moved
+        off the predefined set needs ``filter=False``."""
+        if can_id in (0x000, 0x080) or can_id >= 0x700:
+            return True
+        return (can_id & 0x7F) == node_id and (0x200 <= can_id < 0x580 and (can_id & 0x80) == 0
+                                              or can_id == 0x600 + node_id)
+
     def _receiver(self, node):
         ffi, lib, f = self.ffi, self.lib, self._rx
+        nid = int(lib.sd_node_id(node))
+        accepts = self.accepts if self.filter else (lambda n, c: True)
 
         def on_rx(frame: CanFrame, t):
+            if not accepts(nid, frame.can_id):
+                return
             f.id = frame.can_id
             f.dlc = frame.dlc
             f.rtr = 1 if frame.rtr else 0

@@ -694,6 +694,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
+    for name in ("interface", "channel", "bitrate", "port", "config", "eds", "timeout"):
+        if not hasattr(args, name):
+            setattr(args, name, None)
+    if not hasattr(args, "json"):
+        args.json = False
     conn = None
     try:
         conn = Connection(args)

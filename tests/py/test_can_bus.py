@@ -297,3 +297,15 @@ def test_realtime_mode_paces_to_wall_clock():
     assert wall >= 0.099
     assert len(got) == 10
     assert bus.pacer.stats()["calls"] == 10
+
+
+def test_fast_frame_length_matches_reference_model():
+    rng = random.Random(11)
+    for _ in range(2000):
+        ext = rng.random() < 0.3
+        rtr = rng.random() < 0.1
+        n = rng.randrange(9)
+        data = b"" if rtr else bytes(rng.choice((0, 0xFF, 0x0F, 0x3C, rng.randrange(256))) for _ in range(n))
+        f = CanFrame(rng.randrange(1 << 29) if ext else rng.randrange(0x800), data, rtr=rtr, extended=ext,
+                     dlc=n if rtr else None)
+        assert cb.frame_bits(f) == cb.frame_bits_reference(f), f

@@ -1,0 +1,107 @@
+"""The CAN parts of ``stilldeck-emu`` (imported by stilldeck_emu.cli):
+
+    register(subparsers)          adds ``serve``
+    add_via_can_option(parser)    adds ``--via-can`` (and the bus options) to run / compare
+    run_via_can(args) -> dict     the run's JSON dict plus bus_load and latency_ms
+"""
+from __future__ import annotations
+
+import argparse
+
+from .gateway import INTERFACES
+
+
+def _nodes(spec):
+    out = []
+    try:
+        for part in spec.split(","):
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-", 1))
+                out.extend(range(a, b + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad node list {spec!r} (e.g. 1-6 or 1,3)") from None
+    if not out or any(not 1 <= n <= 6 for n in out):
+        raise argparse.ArgumentTypeError(f"drive nodes are legs 1..6, got {spec!r}")
+    return tuple(sorted(set(out)))
+
+
+def _bitrate(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 10_000 <= v <= 1_000_000:
+        raise argparse.ArgumentTypeError(f"classic CAN bit rate 10000..1000000, got {v}")
+    return v
+
+
+def _cycle(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 1.0 <= v <= 100.0:
+        raise argparse.ArgumentTypeError(f"SYNC cycle 1..100 ms, got {v}")
+    return v
+
+
+def _duration(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
+    return v
+
+
+def cmd_serve(args):
+    from .serve import main_serve
+    return main_serve(args)
+
+
+def register(subparsers):
+    from .cli import _scenario_names
+    p = subparsers.add_parser(
+        "serve", help="run drives, platform, ship and MRU in real time on a CAN bus",
+        description="Run the six drives (firmware CANopen nodes 1-6), the platform, the ship and the "
+        "motion reference unit (node 0x30) in real time behind a python-can bus until Ctrl-C. "
+        "Prints a status line per second to stderr and a JSON summary to stdout at the end.")
+    p.add_argument("-i", "--interface", choices=INTERFACES, default="virtual",
+                   help="python-can interface (default virtual)")
+    p.add_argument("-c", "--channel", default=None,
+                   help="channel (virtual: a name; udp_multicast: group, default 239.74.163.2; socketcan: vcan0)")
+    p.add_argument("--port", type=int, default=None, help="UDP port (udp_multicast)")
+    p.add_argument("--nodes", type=_nodes, default=(1, 2, 3, 4, 5, 6),
+                   help="legs served as CANopen nodes (default 1-6; the others hold mid-stroke)")
+    p.add_argument("--scenario", default="regular", choices=_scenario_names(), help="deck motion (default regular)")
+    p.add_argument("--bitrate", type=_bitrate, default=1_000_000, help="emulated bus bit rate (default 1000000)")
+    p.add_argument("--duration", type=_duration, default=None, help="stop after S seconds (default: Ctrl-C)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sensor", choices=("ideal", "mru"), default="ideal")
+    p.add_argument("--quiet", action="store_true", help="no status lines")
+    p.set_defaults(func=cmd_serve)
+    return p
+
+
+def add_via_can_option(parser):
+    g = parser.add_argument_group("over CAN")
+    g.add_argument("--via-can", action="store_true",
+                   help="run the compensation master (the host tool's) over the emulated CAN bus, in lockstep")
+    g.add_argument("--bitrate", type=_bitrate, default=1_000_000, help="bus bit rate with --via-can (default 1000000)")
+    g.add_argument("--cycle-ms", type=_cycle, default=5.0, help="SYNC/CSP cycle with --via-can (default 5 ms)")
+
+
+def run_via_can(args) -> dict:
+    from . import via_can
+    from .cli import _make_scenario, _sim_config
+    scen = _make_scenario(args)
+    res, summary = via_can.run(scen, args.controller, seed=args.seed, duration_s=args.duration,
+                               sim_config=_sim_config(args), cycle_ms=getattr(args, "cycle_ms", 5.0),
+                               bitrate=getattr(args, "bitrate", 1_000_000))
+    d = res.to_json()
+    d["via_can"] = True
+    d.update(summary)
+    return d

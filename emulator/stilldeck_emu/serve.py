@@ -1,0 +1,236 @@
+"""``stilldeck-emu serve``: the six drives (firmware CANopen nodes), the
+platform, the ship and the MRU in real time behind a python-can bus, until
+stopped (Ctrl-C / SIGTERM stop cleanly, or ``--duration``).
+
+No compensation master runs here: an external one (``stilldeck compensate``,
+python-canopen, a PLC) drives the legs over the bus. Legs not listed in
+``--nodes`` hold mid-stroke by direct calls (so one leg can be tried alone).
+
+Per chunk of simulated time (1 ms): frames from outside are queued on the
+emulated bus, the bus advances to the chunk's start after the wall clock
+reached it (:class:`stilldeck_emu.canbus.Pacer`), the nodes run
+``sd_node_process``, the MRU samples, then the 20 kHz kernel runs the chunk.
+Holding brakes: while any power stage is off the legs are locked (the
+kernel is not stepped: the top moves rigidly with the deck, no free fall
+onto the end stops); when every drive is enabled the brakes release and
+the top is placed where the legs and the deck put it (hil_init_state).
+Status lines go to stderr every second: the residual motion of the top
+platform over that second (RMS, inertial frame), the drive states, and how
+late the loop is against the wall clock. The summary (JSON, stdout) at the
+end has the same per-second windows, the pacing figures (lag, CPU time per
+simulated second) and the bus statistics.
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+
+import numpy as np
+
+from . import mru as mrumod
+from . import stewart
+from .canbus import CanBus, Pacer
+from .gateway import Gateway
+from .via_can import FirmwareNodes
+
+CHUNK_S = 0.001
+
+
+class _Stop:
+    def __init__(self):
+        self.flag = False
+
+    def __call__(self, signum, frame):
+        self.flag = True
+
+
+def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenario="regular", seed=0,
+          bitrate=1_000_000, port=None, duration_s=None, status_s=1.0, chunk_s=CHUNK_S, sensor="ideal",
+          quiet=False, stop=None, ready=None) -> dict:
+    from .scenarios import make_scenario
+    from .sim import SimConfig, Simulation
+    from . import fw as fwmod
+
+    scen = make_scenario(scenario, seed=seed, sensor=sensor)
+    fw = fwmod.load()
+    ffi, lib = fw
+    pacer = Pacer()
+    bus = CanBus(bitrate, "realtime", seed=seed, pacer=pacer, load_window_s=1.0)
+    fwnodes = FirmwareNodes(bus, fw, nodes)
+
+    def factory(leg, cfg):
+        if leg in nodes:
+            return fwnodes.drive_factory(leg, cfg)
+        size = lib.sd_drive_size()
+        buf = ffi.new("uint64_t[]", (size + 7) // 8)
+        fwnodes._keep.append(buf)
+        d = ffi.cast("sd_drive_t *", buf)
+        if lib.sd_drive_init(d, cfg) != lib.SD_OK:
+            raise RuntimeError(f"sd_drive_init failed for leg {leg}")
+        return d
+
+    cfg = SimConfig()
+    cfg.chunk_s = chunk_s
+    sim = Simulation(scen, "pid", seed=seed, config=cfg, drive_factory=factory, fw=fw)
+    for leg, d in enumerate(sim.drives, 1):       # legs off the bus hold mid-stroke
+        if leg not in nodes:
+            lib.sd_drive_set_mode(d, lib.SD_MODE_POSITION)
+            lib.sd_drive_enable(d, True)
+
+    mru_port = bus.attach("mru", None, max_queue=16)
+    mru = mrumod.MruNode(lambda cid, data, t: mru_port.send(_frame(cid, data), t), scen, seed=seed)
+    mru_port.on_receive = lambda fr, t: mru.on_frame(fr.can_id, fr.data, t)
+    kw = {"port": port} if (port is not None and interface == "udp_multicast") else {}
+    gw = Gateway(bus, interface, channel, **kw)
+
+    hffi, hlib = sim.hil
+    nchunk = int(round(chunk_s * cfg.current_hz))
+    # the kernel reads the deck from a table sampled from its t_s = 0: for an
+    # unbounded run each chunk gets its own 3-row table and t_s restarts at 0
+    deck = np.zeros((3, 9))
+    deck_ptr = hffi.cast("double *", hffi.from_buffer(deck))
+    log_div = nchunk                      # one log row per chunk
+    log = hffi.new("hil_log_row_t[]", 1)
+    log_buf = np.frombuffer(hffi.buffer(log), dtype=np.float64).reshape(1, 19)
+    rows0, _ = sim._deck_rows(np.array([0.0]))
+    b0 = np.ascontiguousarray(rows0[0], dtype=float)
+    if hlib.hil_init_state(sim.params, sim.state, hffi.cast("double *", hffi.from_buffer(b0))) != 0:
+        raise RuntimeError("kernel: initial forward kinematics failed")
+
+    sig = ffi.new("sd_signals_t *")
+
+    def power_on():
+        for d in sim.drives:
+            lib.sd_drive_signals(d, sig)
+            if not sig.enabled:
+                return False
+        return True
+
+    braked = True          # holding brakes on until every power stage is on
+    brake_events = 0
+    stop = stop or _Stop()
+    old = {}
+    if isinstance(stop, _Stop):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, stop)
+    windows = []
+    acc = np.zeros(6)
+    acc_n = 0
+    enabled_n = 0
+    chunks_in_window = 0
+    chunk_sum = 0.0
+    chunk_max = [0.0, 0.0]
+    t_next_status = status_s
+    t = 0.0
+    k = 0
+    wall0 = time.monotonic()
+    cpu0 = time.process_time()
+    pacer.start(0.0)
+    if ready is not None:
+        ready()
+    if not quiet:
+        print(f"serve: {len(nodes)} drive node(s) {','.join(map(str, nodes))} + MRU 0x30 on "
+              f"{interface}:{gw.channel}, scenario {scenario}, {bitrate} bit/s; Ctrl-C stops",
+              file=sys.stderr, flush=True)
+    try:
+        while not stop.flag and (duration_s is None or t < duration_s - 1e-9):
+            c0 = time.perf_counter()
+            gw.poll()
+            bus.advance_to(t)
+            fwnodes.process(t)
+            mru.poll(t)
+            d2, _ = sim._deck_rows(np.array([t, t + chunk_s, t + 2 * chunk_s]))
+            deck[:] = d2
+            on = power_on()
+            if braked and on:            # release: the top where the legs and the deck put it
+                for i in range(6):
+                    sim.state.omega_rad_s[i] = 0.0
+                    sim.state.id_a[i] = sim.state.iq_a[i] = 0.0
+                b = np.ascontiguousarray(d2[0])
+                if hlib.hil_init_state(sim.params, sim.state, hffi.cast("double *", hffi.from_buffer(b))) != 0:
+                    raise RuntimeError("kernel: forward kinematics failed on brake release")
+                braked = False
+            elif not braked and not on:  # a power stage went off: brakes hold the legs
+                braked = True
+                brake_events += 1
+            if not braked:
+                sim.state.t_s = 0.0
+                sim.state.ticks = 0          # the kernel reads the deck at ticks * dt
+                n = hlib.hil_run(sim.params, sim.state, sim.drive_ptrs, nchunk, deck_ptr, 3, chunk_s, log,
+                                 log_div, hffi.NULL, hffi.NULL)
+                if n != 1:
+                    raise RuntimeError(f"kernel returned {n}")
+            k += 1
+            t = k * chunk_s
+            if not braked:
+                row = log_buf[0]
+                top = ((row[3] - stewart.HOME_HEIGHT_M) * 1e3, math.degrees(row[4]), math.degrees(row[5]))
+                dk = d2[1]
+                rb = stewart.rotation(dk[1], dk[2], 0.0)
+                unc = ((dk[0] + rb[2, 2] * stewart.HOME_HEIGHT_M - stewart.HOME_HEIGHT_M) * 1e3,
+                       math.degrees(dk[1]), math.degrees(dk[2]))
+                acc += np.square(np.concatenate([top, unc]))
+                acc_n += 1
+                enabled_n += 1
+            chunks_in_window += 1
+            dc = time.perf_counter() - c0 - pacer.last_sleep
+            chunk_sum += dc
+            if dc > chunk_max[0]:
+                chunk_max[:] = [dc, t]
+            if t >= t_next_status - 1e-9:
+                rms = np.sqrt(acc / max(acc_n, 1)) if acc_n else np.full(6, np.nan)
+                w = {"t_s": round(t, 3), "rms_heave_mm": _r(rms[0], 4), "rms_roll_deg": _r(rms[1], 5),
+                     "rms_pitch_deg": _r(rms[2], 5), "uncomp_heave_mm": _r(rms[3], 3),
+                     "uncomp_roll_deg": _r(rms[4], 4), "uncomp_pitch_deg": _r(rms[5], 4),
+                     "enabled_fraction": round(enabled_n / max(chunks_in_window, 1), 3),
+                     "lag_ms": round(1e3 * (pacer.wall() - t), 2), "bus_load": round(bus._win_busy and
+                                                                                     bus.max_window_load, 3)}
+                windows.append(w)
+                if not quiet and acc_n == 0:
+                    print(f"t={t:7.1f}s brakes on (drives not all enabled), lag {w['lag_ms']:.1f} ms",
+                          file=sys.stderr, flush=True)
+                elif not quiet:
+                    states = " ".join(f"{nid}:{lib.sd_node_statusword(fwnodes.nodes[nid]):04X}" for nid in nodes)
+                    print(f"t={t:7.1f}s residual heave {w['rms_heave_mm']:.3f} mm roll {w['rms_roll_deg']:.4f} "
+                          f"pitch {w['rms_pitch_deg']:.4f} deg (deck {w['uncomp_heave_mm']:.1f} mm) "
+                          f"sw {states} lag {w['lag_ms']:.1f} ms", file=sys.stderr, flush=True)
+                acc[:] = 0
+                acc_n = enabled_n = chunks_in_window = 0
+                t_next_status += status_s
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        gw.close()
+    wall = time.monotonic() - wall0
+    cpu = time.process_time() - cpu0
+    bs = bus.stats()
+    return {
+        "sim_s": round(t, 3), "wall_s": round(wall, 3),
+        "realtime_ratio": round(t / wall, 4) if wall > 0 else None,
+        "cpu_per_sim_s": round(cpu / t, 4) if t > 0 else None,
+        "chunk_compute_mean_ms": round(1e3 * chunk_sum / max(k, 1), 4),
+        "chunk_compute_max_ms": round(1e3 * chunk_max[0], 3), "chunk_compute_max_at_s": round(chunk_max[1], 3),
+        "pacer": {k2: (round(v, 3) if isinstance(v, float) else v) for k2, v in pacer.stats().items()},
+        "bus_load": round(bs["bus_load"], 4), "bus_frames": bs["frames"], "gateway": gw.stats(),
+        "node_rx_dropped": fwnodes.rx_dropped, "brake_events": brake_events, "windows": windows,
+    }
+
+
+def _r(x, n):
+    return None if not math.isfinite(x) else round(float(x), n)
+
+
+def _frame(cid, data):
+    from .canbus import CanFrame
+    return CanFrame(cid, bytes(data))
+
+
+def main_serve(args) -> int:
+    res = serve(args.interface, args.channel, nodes=args.nodes, scenario=args.scenario, seed=args.seed,
+                bitrate=args.bitrate, port=args.port, duration_s=args.duration, sensor=args.sensor,
+                quiet=args.quiet)
+    print(json.dumps(res))
+    return 0
