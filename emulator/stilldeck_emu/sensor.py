@@ -105,6 +105,8 @@ class MotionSensor:
         h, r, p = _split_motion(true_motion_at_t)
         x = np.stack([np.broadcast_to(np.asarray(v, dtype=float).ravel() if np.ndim(v) else
                                       np.asarray(v, dtype=float), t.shape) for v in (h, r, p)], axis=1)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(t))):
+            raise ValueError("MotionSensor.measure: non-finite time or motion")
         y = self._delayed(t, x)
         y = y + self.bias + self._rng.standard_normal(y.shape) * self.noise_std
         if self.quantum is not None:

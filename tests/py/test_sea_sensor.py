@@ -81,6 +81,8 @@ def test_mru_latency_bias_and_quantisation():
         pure.measure(t[:5], sc.deck_motion(t[:5]))
     with pytest.raises(ValueError, match="unknown sensor"):
         make_sensor("gps")
+    with pytest.raises(ValueError, match="non-finite"):
+        MotionSensor().measure(1.0, (float("nan"), 0.0, 0.0))
 
 
 @pytest.mark.timeout(60)
