@@ -99,6 +99,9 @@ def _sim_config(args):
     cfg = SimConfig()
     if getattr(args, "vbus", None) is not None:
         cfg.vbus_v = args.vbus
+    if getattr(args, "setpoints", "predictive") == "plain":
+        cfg.feedforward = False
+        cfg.lookahead_s = 0.0
     return cfg
 
 
@@ -144,20 +147,26 @@ def _print_run(d, as_json):
 def cmd_compare(args):
     from . import report
     cases = _scenario_names()
-    results = {}
-    for case in cases:
-        for ctl in ("pid", "bppid"):
-            print("running %s / %s (%.0f s) ..." % (case, ctl, args.duration), file=sys.stderr)
-            if getattr(args, "via_can", False):
+    modes = ("predictive", "plain") if args.setpoints == "both" else (args.setpoints,)
+    tables = {}
+    for mode in modes:
+        results = {}
+        for case in cases:
+            for ctl in ("pid", "bppid"):
+                print("running %s / %s, %s setpoints (%g s) ..." % (case, ctl, mode, args.duration),
+                      file=sys.stderr)
                 ns = argparse.Namespace(**vars(args))
-                ns.scenario, ns.controller, ns.json, ns.out = case, ctl, True, None
-                results[(case, ctl)] = _can_cli.run_via_can(ns)
-            else:
-                results[(case, ctl)] = run_direct(args, case, ctl)
-    table = report.compare_table(results)
-    print(table)
+                ns.setpoints = mode
+                if getattr(args, "via_can", False):
+                    ns.scenario, ns.controller, ns.json, ns.out = case, ctl, True, None
+                    results[(case, ctl)] = _can_cli.run_via_can(ns)
+                else:
+                    results[(case, ctl)] = run_direct(ns, case, ctl)
+        tables[mode] = results
+        print("\n%s setpoints:" % mode)
+        print(report.compare_table(results))
     if not args.no_write:
-        path = report.write_results(results, Path(args.results), args)
+        path = report.write_results(tables, Path(args.results), args)
         print("wrote %s" % path, file=sys.stderr)
     return 0
 
@@ -200,6 +209,15 @@ def _add_common(p):
                    help="DC-bus voltage of the drives, V (default 310)")
 
 
+def _add_setpoints(p, both=False):
+    choices = ("predictive", "plain", "both") if both else ("predictive", "plain")
+    p.add_argument("--setpoints", choices=choices, default="predictive",
+                   help="predictive (default): deck motion predicted one CSP cycle ahead plus velocity "
+                   "feed-forward; plain: position targets of the latest estimate only, no feed-forward "
+                   "(the position loop does all the work, closest to the paper's set-up)"
+                   + ("; both: one table each" if both else ""))
+
+
 def build_parser():
     ap = argparse.ArgumentParser(prog=PROG, description="StillDeck hardware-in-the-loop emulator: "
                                  "six firmware drives, PMSM cylinders, Stewart platform, ship motion.")
@@ -217,6 +235,7 @@ def build_parser():
     run.add_argument("--out", metavar="DIR", help="write timeseries.csv and PNG plots into DIR")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     _add_common(run)
+    _add_setpoints(run)
     _add_sea(run)
     run.set_defaults(func=cmd_run)
 
@@ -230,6 +249,7 @@ def build_parser():
                       help="markdown file to write; plots go to <dir>/results/ (default %(default)s)")
     cmp_.add_argument("--no-write", action="store_true", help="print the table only")
     _add_common(cmp_)
+    _add_setpoints(cmp_, both=True)
     _add_sea(cmp_)
     cmp_.set_defaults(func=cmd_compare)
 

@@ -53,11 +53,12 @@ class DirectSetpoints:
     (interp_us = control period, velocity feed-forward from the predicted deck
     rates). The compensation is blended in over ``ramp_s`` from neutral."""
 
-    def __init__(self, control_hz=200.0, lookahead_s=None, ramp_s=1.0, seed=0):
+    def __init__(self, control_hz=200.0, lookahead_s=None, ramp_s=1.0, seed=0, feedforward=True):
         self.control_hz = float(control_hz)
         self.lookahead_s = lookahead_s
         self.ramp_s = float(ramp_s)
         self.seed = seed
+        self.feedforward = bool(feedforward)
         self.sensor = None
         self.estimator = None
         self.next_control = 0.0
@@ -119,7 +120,8 @@ class DirectSetpoints:
         for i, d in enumerate(sim.drives):
             target = int(round((legs[i] - L0) * 1e6))
             targets[i] = target
-            rc = lib.sd_drive_set_position_um(d, target, int(round(rates[i] * 1e6)), self.interp_us)
+            ff = int(round(rates[i] * 1e6)) if self.feedforward else 0
+            rc = lib.sd_drive_set_position_um(d, target, ff, self.interp_us)
             if rc != 0:
                 self.range_errors += 1
 
@@ -143,6 +145,9 @@ class SimConfig:
     stop_k_n_per_m: float = 2.0e6           # mechanical end stops at 326 / 526 mm
     stop_c_ns_per_m: float = 2.0e4
     ramp_s: float = 1.0
+    # setpoint path: velocity feed-forward and prediction horizon (None: one control period)
+    feedforward: bool = True
+    lookahead_s: float | None = None
     metric_start_s: float | None = None     # None: min(2 s, duration / 2)
     # The regular case needs up to 197 rad/s on legs 3-4 (209 mm/s of stroke);
     # the firmware's default clamp (150 rad/s) and trip (180 rad/s) are below
@@ -271,7 +276,8 @@ class Simulation:
         self._keep = []
         self.on_chunk = on_chunk
         self.setpoint_source = setpoint_source or DirectSetpoints(
-            control_hz=self.cfg.control_hz, ramp_s=self.cfg.ramp_s, seed=self.seed)
+            control_hz=self.cfg.control_hz, ramp_s=self.cfg.ramp_s, seed=self.seed,
+            feedforward=self.cfg.feedforward, lookahead_s=self.cfg.lookahead_s)
         self.leg_targets_um = np.zeros(6, dtype=np.int64)
 
         # drive configuration: the firmware defaults, then the emulator's plant facts
@@ -388,11 +394,14 @@ class Simulation:
                        desc="%s/%s" % (self.scenario.name, self.controller))
         wall0 = time.perf_counter()
         kernel_s = 0.0
+        setpoint_s = 0.0
         q16 = 1.0 / 65536.0
         for k in range(nchunks):
             t0 = k * chunk_s
             self.t_s = t0
+            ts = time.perf_counter()
             self.setpoint_source.step(self, t0)
+            setpoint_s += time.perf_counter() - ts
             tk = time.perf_counter()
             n = hlib.hil_run(self.params, self.state, self.drive_ptrs, nchunk, deck_ptr, deck_n, deck_dt,
                              log, log_div, hffi.NULL, hffi.NULL)
@@ -410,6 +419,7 @@ class Simulation:
                 bar.update(round(20 * chunk_s, 6))
         wall = time.perf_counter() - wall0
         self.kernel_wall_s = kernel_s
+        self.setpoint_wall_s = setpoint_s
         if bar is not None:
             bar.close()
 
