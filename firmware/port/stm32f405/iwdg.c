@@ -23,7 +23,9 @@ bool tgt_iwdg_start(uint32_t timeout_ms)
     while ((REG32(IWDG_BASE + IWDG_SR) & 3u) && --n) {
     }
     REG32(IWDG_BASE + IWDG_KR) = IWDG_KEY_RELOAD;
-    return n != 0u;
+    /* Once the update is done PR/RLR read back what was written; a watchdog
+     * that is not there (QEMU) reads 0. */
+    return n != 0u && REG32(IWDG_BASE + IWDG_RLR) == rlr && REG32(IWDG_BASE + IWDG_PR) == pr;
 }
 
 void tgt_iwdg_kick(void)

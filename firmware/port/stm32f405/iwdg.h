@@ -7,7 +7,8 @@
 #include <stdbool.h>
 
 /* timeout_ms 1..8000 (prescaler chosen to fit). Returns false if the
- * prescaler/reload update never completed (bounded wait). */
+ * prescaler/reload update never completed (bounded wait) or the registers do
+ * not read back (no watchdog: reported, the firmware runs on). */
 bool tgt_iwdg_start(uint32_t timeout_ms);
 void tgt_iwdg_kick(void);
 /* The last reset was caused by the watchdog (read once at boot, then cleared). */

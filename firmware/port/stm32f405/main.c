@@ -141,9 +141,14 @@ int main(void)
 #endif
     uint32_t dead_ns = 0u;
     (void)tgt_pwm_dtg(TGT_DEAD_NS, &dead_ns);
-    tgt_pwm_err_t pwm_rc = tgt_pwm_init(TGT_PWM_HZ, TGT_DEAD_NS);
+    /* Without PLL lock the timer clock is not the 168 MHz the PWM period and
+     * dead time are computed for: the power stage is not started at all. */
+    tgt_pwm_err_t pwm_rc = (clk & TGT_CLK_PLL_UNLOCKED) ? TGT_PWM_ERR_PARAM
+                                                        : tgt_pwm_init(TGT_PWM_HZ, TGT_DEAD_NS);
     say("pwm: ");
-    if (pwm_rc == TGT_PWM_OK) {
+    if (clk & TGT_CLK_PLL_UNLOCKED) {
+        say("not started (no PLL lock: timer clock unknown), power stage off\n");
+    } else if (pwm_rc == TGT_PWM_OK) {
         say_kv("TIM1 centre-aligned ", TGT_PWM_HZ / 1000u);
         say_kv(" kHz, dead time ", dead_ns);
         say(" ns, break on PB12\n");
@@ -154,7 +159,7 @@ int main(void)
     say("can1: ");
     say(can_state_name(can_rc));
     say("\n");
-    say(tgt_iwdg_start(TGT_IWDG_MS) ? "iwdg: 100 ms\n" : "iwdg: no update acknowledge (absent?)\n");
+    say(tgt_iwdg_start(TGT_IWDG_MS) ? "iwdg: 100 ms\n" : "iwdg: registers do not read back (absent), running without\n");
     say("main loop: 1 kHz SysTick\n");
     tgt_usart_flush();
 
