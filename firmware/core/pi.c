@@ -5,7 +5,7 @@ void sd_pi_init(sd_pi_t *pi, int32_t kp_q16, int32_t ki_q16, uint32_t dt_us)
 {
     pi->kp_q16 = kp_q16;
     /* ki*T in Q32 = ki_q16 * 2^16 * dt_us / 1e6 (config time, division allowed).
-     * Split so no intermediate overflows; capped below 2^31 (ki*T < 0.5 U/E
+     * Split so no intermediate overflows; capped below 2^33 (ki*T < 2 U/E
      * per step) so the step arithmetic cannot overflow. */
     if (ki_q16 < 0) ki_q16 = 0;
     if (dt_us > (1u << 26)) dt_us = 1u << 26;
@@ -35,7 +35,7 @@ int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
      * and the error would drive it further out. */
     int freeze = pi->saturated && ((pi->out >= hi && err > 0) || (pi->out <= lo && err < 0));
     if (!freeze) {
-        /* |err| <= 2^29, ki_t_q32 < 2^31, |integ| <= 2^61: no overflow */
+        /* |err| <= 2^29, ki_t_q32 < 2^33, |integ| <= 2^61: sum < 2^63 */
         int64_t inc = pi->ki_t_q32 * (int64_t)err;
         pi->integ_q32 = fm_clamp64(pi->integ_q32 + inc, lo_q32, hi_q32);
     } else {

@@ -15,7 +15,7 @@
 #include <stdint.h>
 
 #define SD_PI_LIMIT_MAX ((int32_t)1 << 29)      /* |limits| and |error| are clamped to this */
-#define SD_PI_KIT_MAX   (((int64_t)1 << 31) - 1) /* ki*T cap, Q32 (< 0.5 U/E per step) */
+#define SD_PI_KIT_MAX   (((int64_t)1 << 33) - 1) /* ki*T cap, Q32 (< 2 U/E per step) */
 
 typedef struct sd_pi {
     int32_t kp_q16;        /* U per E, Q16.16 */

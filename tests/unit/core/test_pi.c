@@ -23,7 +23,7 @@ static void test_zero_error_holds(void)
 static void test_output_clamp_and_antiwindup(void)
 {
     sd_pi_t pi;
-    sd_pi_init(&pi, 65536, 10000 * 65536, 100);          /* ki T = 1 per step (capped at 0.5) */
+    sd_pi_init(&pi, 65536, 10000 * 65536, 100);          /* ki T = 1 per step */
     for (int k = 0; k < 10000; k++) {
         int32_t u = sd_pi_step(&pi, 1000, -500, 500);
         TEST_ASSERT_TRUE(u <= 500 && u >= -500);

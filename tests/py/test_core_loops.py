@@ -1,0 +1,132 @@
+"""Speed loop, PID and BP-PID (fixed point, cffi) against the float64 reference:
+random sequences, steps, and the closed loop on the motor model over 10 s."""
+import numpy as np
+import pytest
+
+from core_helpers import Q16, arr, lib, module, out
+from stilldeck_emu.reference import control as ref
+from stilldeck_emu.reference import loop
+
+# documented bounds (docs/fixed-point.md, "Reference comparisons")
+SPEED_IQ_BOUND_MA = 3
+PID_U_BOUND = 0.01                 # rad/s
+BP_GAIN_BOUND = (0.5, 0.05, 0.02)  # Kp, Ki, Kd absolute, open-loop 20 s random sequence
+CL_POS_BOUND_UM = (5.0, 30.0)      # closed loop 10 s, |act_C - act_float|: PID, BP-PID
+CL_GAIN_BOUND = (1.0, 0.05, 0.05)  # closed loop 10 s, BP-PID gain trajectories
+
+
+def speed_c(refs, acts, iq_max=10000):
+    ffi, lb = lib()
+    s = module("speed")
+    lb.sd_host_speed_init(s, 4688, 736384, 200)
+    (r, rp), (a, ap) = arr(ffi, "int32_t", refs), arr(ffi, "int32_t", acts)
+    o, op = out(ffi, "int32_t", len(refs))
+    lb.sd_host_speed_run(s, len(refs), rp, ap, iq_max, op)
+    return o
+
+
+@pytest.mark.timeout(30)
+def test_speed_random_and_saturating_sequence():
+    rng = np.random.default_rng(3)
+    n = 20000
+    refs = np.repeat(rng.integers(-150000, 150000, n // 500), 500)
+    acts = (refs + rng.normal(0, 3000, n)).astype(np.int32)      # tracking with noise
+    acts[5000:6000] = 0                                          # stalled: the limit is hit
+    c = speed_c(refs, acts)
+    f = ref.Speed(4688 / Q16, 736384 / Q16, 200e-6)
+    want = np.array([f.step(r / 1e3, a / 1e3, 10.0) * 1e3 for r, a in zip(refs, acts)])
+    assert np.max(np.abs(c)) <= 10000
+    assert np.max(np.abs(c - want)) <= SPEED_IQ_BOUND_MA
+
+
+def pid_c(e_rad, kp=225, ki=37.5, kd=7.5, tf_us=20000, umax=150.0):
+    ffi, lb = lib()
+    p = module("pid")
+    lb.sd_host_pid_init(p, int(kp * Q16), int(ki * Q16), int(kd * Q16), 1000, tf_us)
+    (e, ep) = arr(ffi, "int32_t", np.round(np.asarray(e_rad) * Q16))
+    o, op = out(ffi, "int32_t", len(e))
+    lb.sd_host_pid_run(p, len(e), ep, int(umax * Q16), op)
+    return o / Q16, e / Q16
+
+
+@pytest.mark.timeout(30)
+def test_pid_steps_and_random_sequence():
+    rng = np.random.default_rng(4)
+    e = np.concatenate([np.full(500, 0.05), np.full(500, -0.05),            # steps
+                        np.cumsum(rng.normal(0, 0.002, 8000)),              # random walk
+                        np.full(1000, 2.0)])                                 # saturating
+    c, eq = pid_c(e)
+    f = ref.PID(225, 37.5, 7.5, 1e-3, 0.02)
+    want = np.array([f.step(x, 150.0) for x in eq])
+    assert np.max(np.abs(c)) <= 150.0
+    assert np.max(np.abs(c - want)) <= PID_U_BOUND
+
+
+def bp_c(r_rad, y_rad, seed=1):
+    ffi, lb = lib()
+    b = module("bppid")
+    lb.sd_host_bppid_init(b, 450 * 65536, 75 * 65536, 15 * 65536, 6554, 19661, seed, 1000, 20000)
+    (r, rp), (y, yp) = arr(ffi, "int32_t", np.round(r_rad * Q16)), arr(ffi, "int32_t", np.round(y_rad * Q16))
+    u, up = out(ffi, "int32_t", len(r))
+    k, kp = out(ffi, "int32_t", 3 * len(r))
+    lb.sd_host_bppid_run(b, len(r), rp, yp, int(150 * Q16), up, kp)
+    w = ffi.new("int32_t[35]")
+    lb.sd_host_bppid_weights(b, w)
+    return u / Q16, k.reshape(-1, 3) / Q16, np.array(list(w)) / 2**24, r / Q16, y / Q16
+
+
+@pytest.mark.timeout(60)
+def test_bppid_initial_weights_identical():
+    for seed in (0, 1, 12345):
+        _, _, w, _, _ = bp_c(np.zeros(1), np.zeros(1), seed)  # one step at e = 0 learns nothing
+        w2, w3 = ref.bp_initial_weights(seed)
+        assert np.array_equal(w, np.concatenate([w2.ravel(), w3.ravel()]))
+
+
+@pytest.mark.timeout(60)
+def test_bppid_gain_trajectories_open_loop_random():
+    """20 s at 1 kHz of a sinusoidal reference with a lagging, noisy 'measurement':
+    the fixed-point gains follow the float gains within BP_GAIN_BOUND."""
+    rng = np.random.default_rng(5)
+    t = np.arange(20000) * 1e-3
+    r = 40.0 * np.sin(2 * np.pi * 0.2 * t)
+    y = 40.0 * np.sin(2 * np.pi * 0.2 * (t - 0.004)) + np.cumsum(rng.normal(0, 0.002, t.size))
+    y = np.round(y * 16384 / (2 * np.pi)) * (2 * np.pi / 16384)          # encoder quantised
+    u, k, _, rq, yq = bp_c(r, y)
+    f = ref.BPPID((450, 75, 15), 6554 / Q16, 19661 / Q16, 1, 1e-3, 0.02)
+    fk = np.zeros_like(k)
+    fu = np.zeros_like(u)
+    for i in range(len(rq)):
+        fu[i] = f.step(rq[i], yq[i], 150.0)
+        fk[i] = f.k
+    dev = np.max(np.abs(k - fk), axis=0)
+    assert np.all(dev <= BP_GAIN_BOUND), dev
+    assert np.max(np.abs(k[-1] - k[0])) > 1.0 * BP_GAIN_BOUND[0]       # the gains did move
+
+
+@pytest.fixture(scope="module")
+def closed_loops():
+    res = {}
+    for ctrl in ("pid", "bppid"):
+        spec = loop.LoopSpec(controller=ctrl, t_end=10.0)
+        res[ctrl] = (loop.run(spec, "c"), loop.run(spec, "float"))
+    return res
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("ctrl,bound", [("pid", CL_POS_BOUND_UM[0]), ("bppid", CL_POS_BOUND_UM[1])])
+def test_closed_loop_10s_position_matches_reference(closed_loops, ctrl, bound):
+    c, f = closed_loops[ctrl]
+    assert c["faults"] == 0 and f["faults"] == 0
+    assert np.max(np.abs(c["act_um"] - f["act_um"])) <= bound
+    tc, tf = loop.tracking(c), loop.tracking(f)
+    assert tc["rmse_um"] < 400.0                    # tracks the 50 mm / 0.2 Hz sine
+    assert abs(tc["rmse_um"] - tf["rmse_um"]) <= 0.05 * tf["rmse_um"]
+
+
+@pytest.mark.timeout(120)
+def test_closed_loop_10s_bppid_gain_trajectories(closed_loops):
+    c, f = closed_loops["bppid"]
+    for key, bound in zip(("kp", "ki", "kd"), CL_GAIN_BOUND):
+        assert np.max(np.abs(c[key] - f[key])) <= bound, key
+    assert np.ptp(c["kp"]) > 2 * CL_GAIN_BOUND[0]   # the network adapts during the run
