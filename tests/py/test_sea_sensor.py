@@ -117,6 +117,16 @@ def test_estimator_attenuates_noise_irregular():
         ratios.append(np.sqrt(np.mean((out[late, d] - truth[late]) ** 2)) / raw)
         assert abs(est.lag_s(d, est.dominant_omega(d))) < 0.01
     assert ratios[0] < 0.2 and ratios[1] < 0.4 and ratios[2] < 0.3, ratios
+    # Against the best any causal filter can do (Yovits-Jackson bound for the
+    # motion's spectrum in white noise of intensity sigma^2 dt):
+    w = np.abs(sc.omega)
+    order = np.argsort(w)
+    for d in range(3):
+        var = (np.abs(sc.coef[:, d]) ** 2 / 2)[order]
+        dw = np.gradient(w[order])
+        n0 = sc.noise_std[d] ** 2 * DT
+        bound = math.sqrt(n0 / math.pi * np.sum(np.log1p(math.pi * var / dw / n0) * dw)) / sc.noise_std[d]
+        assert 0.9 * bound < ratios[d] < 1.3 * bound, (d, ratios[d], bound)
 
 
 @pytest.mark.parametrize("name", ["regular", "irregular"])
