@@ -39,3 +39,15 @@ test-core-softfloat: $(STAMP_APT)
 	echo "test-core-softfloat: $$(ls $(CORE_SOFT_DIR)/*.o | wc -l) objects, no float helper referenced"
 
 TEST_C_TARGETS += test-unit-core test-core-softfloat
+
+# ---- make bench: instructions per call under callgrind (tools/bench) ---------
+CORE_BENCH_BIN := $(BUILD)/bench/bench_core
+$(CORE_BENCH_BIN): tools/bench/bench_core.c $(CORE_SRCS) $(CORE_HDRS)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CSTD) $(WARN) -O2 -g -I$(CORE_DIR) -o $@ tools/bench/bench_core.c $(CORE_SRCS)
+
+.PHONY: bench-core
+bench-core: $(CORE_BENCH_BIN) $(STAMP_VENV)
+	$(PY) tools/bench/bench_core.py $(CORE_BENCH_BIN)
+
+BENCH_TARGETS += bench-core
