@@ -28,6 +28,7 @@ CORE_SOFT_DIR   := $(BUILD)/target/softfloat
 CORE_SOFT_SRCS   = $(CORE_SRCS) $(CO_SRCS) $(APP_SRCS)
 CORE_SOFT_FLAGS := $(CSTD) $(WARN) -mcpu=cortex-m4 -mthumb -mfloat-abi=soft -Os -ffunction-sections \
                    -Ifirmware/core -Ifirmware/canopen -Ifirmware/app
+CORE_DIV_ALLOWED := apply_config|sd_drive_init|sd_drive_configure|sd_bppid_init|sd_dfilter_beta_q16|sd_enc_init|sd_pi_init|sd_pid_init|sd_rate_q8|sd_traj_init|sd_traj_quick_stop|sd_traj_set_position
 test-core-softfloat: $(STAMP_APT)
 	@rm -rf $(CORE_SOFT_DIR) && mkdir -p $(CORE_SOFT_DIR)
 	@set -e; for s in $(CORE_SOFT_SRCS); do \
@@ -37,6 +38,13 @@ test-core-softfloat: $(STAMP_APT)
 	  grep -E '__aeabi_[fd]|__aeabi_(i|ui|l|ul)2[fd]|__aeabi_c[fd]|__(add|sub|mul|div|neg|cmp|eq|ne|lt|le|gt|ge|unord|pow|powi)[sdtx]f[23]?$$|__(fix|fixuns|float|floatun)[sdt]?[is]?[sdt]?f|__(extend|trunc)[sd]f[sd]f' || true); \
 	if [ -n "$$bad" ]; then echo "test-core-softfloat: floating-point helpers referenced:"; echo "$$bad"; exit 1; fi; \
 	echo "test-core-softfloat: $$(ls $(CORE_SOFT_DIR)/*.o | wc -l) objects, no float helper referenced"
+	@# No division on the 20 kHz path: in the core objects, only configuration and
+	@# setpoint functions may divide (sdiv/udiv or the EABI division helpers).
+	@div=$$(arm-none-eabi-objdump -d $(CORE_SOFT_DIR)/firmware_core_*.o | \
+	  awk '/^[0-9a-f]+ <.*>:$$/{fn=$$2} /sdiv|udiv|__aeabi_[a-z]*div/{print fn}' | sort -u | \
+	  grep -v -E '^<($(CORE_DIV_ALLOWED))>:$$' || true); \
+	if [ -n "$$div" ]; then echo "test-core-softfloat: division outside configuration code:"; echo "$$div"; exit 1; fi; \
+	echo "test-core-softfloat: divisions only in configuration/setpoint functions"
 
 TEST_C_TARGETS += test-unit-core test-core-softfloat
 
