@@ -11,13 +11,15 @@
 #include "port.h"
 #include "od.h"
 
-#define CO_RXQ_LEN   16u      /* power of two */
+#define CO_RXQ_LEN   32u      /* power of two */
 #define CO_TXQ_LEN   32u      /* power of two */
 #define CO_NPDO      4u
 #define CO_PDO_MAXMAP 8u
 #define CO_SDO_BUF   40u      /* largest non-domain value (strings of 32 bytes) */
 #define CO_SDO_TIMEOUT_US 1000000u
-#define CO_SDO_BLKSIZE 127u
+/* Block size the server asks for: a whole block fits the receive ring, so a
+ * burst of segments is never dropped even if co_process() runs only once per block. */
+#define CO_SDO_BLKSIZE 24u
 #define CO_EMCY_ACTIVE 8u
 
 typedef enum co_nmt_state {

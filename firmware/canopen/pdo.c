@@ -100,7 +100,7 @@ uint32_t co_pdo_check(co_t *co, const co_od_entry_t *e, const uint8_t *val, uint
     }
     switch (e->sub) {
     case 1:
-        if (v & 0x60000000u) return CO_AB_VALUE;                       /* 29-bit / RTR-only not supported */
+        if (v & 0x20000000u) return CO_AB_VALUE;                       /* 29-bit identifiers not supported */
         if (!(v & COBID_INVALID)) {
             if (!(cur_cobid & COBID_INVALID) && (v & 0x7FFu) != (cur_cobid & 0x7FFu)) return CO_AB_VALUE;
             if ((v & 0x7FFu) < 0x181u || (v & 0x7FFu) > 0x57Fu) return CO_AB_VALUE;  /* PDO id range */

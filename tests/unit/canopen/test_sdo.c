@@ -236,7 +236,7 @@ static void test_block_download_crc_and_retransmit(void)
     memcpy(pad, img, 40);
     r = sdo(0xC6, 0x1F50, 1, 40);                                       /* CRC, size */
     TEST_ASSERT_EQUAL_HEX8(0xA4, r.data[0]);
-    TEST_ASSERT_EQUAL(127, r.data[4]);
+    TEST_ASSERT_EQUAL(CO_SDO_BLKSIZE, r.data[4]);
     drain();
     blk_seg(1, 0, pad);
     blk_seg(3, 0, pad + 14);                                            /* seq 2 lost */
