@@ -37,3 +37,17 @@ test-qemu-bitexact: $(TGT_BX_BUILD)/vectors.bin $(TGT_BX_BUILD)/harness_host $(T
 	$(TGT_PY) $(TGT_BX_DIR)/compare.py $(TGT_BX_BUILD)/out_host.bin $(TGT_BX_BUILD)/out_m4.bin
 
 TEST_LATE_TARGETS += test-qemu-bitexact
+
+# Host unit tests of the drivers' register-independent parts (ASan/UBSan).
+TGT_DRVTEST_SRCS := tests/qemu/drivers/test_target_drivers.c $(addprefix $(TGT_DIR)/,can_bits.c pwm.c gpio.c iwdg.c flash.c)
+TGT_DRVTEST_BIN  := $(BUILD)/test/target/test_target_drivers
+$(TGT_DRVTEST_BIN): $(TGT_DRVTEST_SRCS) $(wildcard $(TGT_DIR)/*.h) $(UNITY_DIR)/unity.c
+	@mkdir -p $(@D)
+	$(HOST_CC) $(CSTD) $(WARN) $(SAN) -g -O1 -Ifirmware/core -I$(TGT_DIR) -I$(UNITY_DIR) \
+	  -Itests/qemu/drivers/unity_shim/include -o $@ \
+	  $(TGT_DRVTEST_SRCS) $(UNITY_DIR)/unity.c
+
+.PHONY: test-unit-target
+test-unit-target: $(TGT_DRVTEST_BIN)
+	$(TGT_DRVTEST_BIN)
+TEST_C_TARGETS += test-unit-target

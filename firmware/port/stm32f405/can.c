@@ -1,4 +1,6 @@
 #include "can.h"
+#include "can_bits.h"
+#include "clock.h"
 #include "f405_regs.h"
 #include "gpio.h"
 
@@ -25,33 +27,20 @@ static int wait_inak(uint32_t want)
     return 0;
 }
 
-/* 16-bit filter word for a standard identifier: STID[10:0] at [15:5], RTR [4], IDE [3]. */
-static uint32_t f16(uint32_t stid) { return (stid & 0x7FFu) << 5; }
-
 static void setup_filters(uint8_t node_id)
 {
+    uint32_t fr[4];
+    uint32_t active = tgt_can_filters(node_id, fr);
     REG32(CAN1_BASE + CAN_FMR) |= CAN_FMR_FINIT;
     REG32(CAN1_BASE + CAN_FA1R) = 0u;
     REG32(CAN1_BASE + CAN_FS1R) = 0u;            /* 16-bit scale */
     REG32(CAN1_BASE + CAN_FM1R) = 0u;            /* mask mode */
     REG32(CAN1_BASE + CAN_FFA1R) = 0u;           /* all to FIFO 0 */
-    const uint32_t ide = 1u << 3;                /* IDE must be 0: standard frames only */
-    if (node_id == 0u) {
-        REG32(CAN1_BASE + CAN_FR1(0)) = (ide << 16) | 0u;       /* any standard id */
-        REG32(CAN1_BASE + CAN_FR2(0)) = (ide << 16) | 0u;
-        REG32(CAN1_BASE + CAN_FA1R) = 1u;
-    } else {
-        /* Bank 0: low 7 bits = own node-ID (SDO, RPDOs, NMT error control of
-         * this node) | low 7 bits = 0 (NMT 0x000, SYNC 0x080, TIME 0x100).
-         * Bank 1: low 7 bits = 0x30 (the motion reference unit: TPDO 0x1B0,
-         * heartbeat 0x730) | LSS master 0x7E5 exactly. */
-        const uint32_t m7 = f16(0x7Fu) | ide, exact = f16(0x7FFu) | ide;
-        REG32(CAN1_BASE + CAN_FR1(0)) = (m7 << 16) | f16(node_id);
-        REG32(CAN1_BASE + CAN_FR2(0)) = (m7 << 16) | f16(0u);
-        REG32(CAN1_BASE + CAN_FR1(1)) = (m7 << 16) | f16(0x30u);
-        REG32(CAN1_BASE + CAN_FR2(1)) = (exact << 16) | f16(0x7E5u);
-        REG32(CAN1_BASE + CAN_FA1R) = 3u;
+    for (uint32_t bank = 0; bank < 2u; bank++) {
+        REG32(CAN1_BASE + CAN_FR1(bank)) = fr[2u * bank];
+        REG32(CAN1_BASE + CAN_FR2(bank)) = fr[2u * bank + 1u];
     }
+    REG32(CAN1_BASE + CAN_FA1R) = active;
     REG32(CAN1_BASE + CAN_FMR) &= ~CAN_FMR_FINIT;
 }
 
@@ -67,8 +56,8 @@ tgt_can_err_t tgt_can_init(uint8_t node_id)
     if (!wait_inak(CAN_MSR_INAK)) return TGT_CAN_ERR_ABSENT;
 
     REG32(CAN1_BASE + CAN_MCR) = CAN_MCR_INRQ | CAN_MCR_ABOM | CAN_MCR_TXFP;
-    /* SJW-1 = 0, TS2-1 = 1, TS1-1 = 10, BRP-1 = 2. */
-    REG32(CAN1_BASE + CAN_BTR) = (0u << 24) | (1u << 20) | (10u << 16) | 2u;
+    /* 42 MHz / 1 Mbit/s: BRP 3, 14 tq = 1 + 11 + 2, sample point 85.7 %. */
+    REG32(CAN1_BASE + CAN_BTR) = tgt_can_btr(TGT_APB1_HZ, TGT_CAN_BITRATE, 0);
     setup_filters(node_id);
     REG32(CAN1_BASE + CAN_IER) = CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_EWGIE |
                                  CAN_IER_EPVIE | CAN_IER_BOFIE | CAN_IER_ERRIE;
@@ -88,17 +77,18 @@ tgt_can_err_t tgt_can_init(uint8_t node_id)
 bool tgt_can_send(const sd_can_frame_t *f)
 {
     if (!g_can.present || f->dlc > 8u || f->id > 0x7FFu) return false;
+    uint32_t w[4];
+    tgt_can_pack(f, w);
     uint32_t tsr = REG32(CAN1_BASE + CAN_TSR);
     uint32_t mb;
     if (tsr & CAN_TSR_TME(0)) mb = 0u;
     else if (tsr & CAN_TSR_TME(1)) mb = 1u;
     else if (tsr & CAN_TSR_TME(2)) mb = 2u;
     else return false;
-    const uint8_t *d = f->data;
-    REG32(CAN1_BASE + CAN_TDTR(mb)) = f->dlc;
-    REG32(CAN1_BASE + CAN_TDLR(mb)) = (uint32_t)d[0] | ((uint32_t)d[1] << 8) | ((uint32_t)d[2] << 16) | ((uint32_t)d[3] << 24);
-    REG32(CAN1_BASE + CAN_TDHR(mb)) = (uint32_t)d[4] | ((uint32_t)d[5] << 8) | ((uint32_t)d[6] << 16) | ((uint32_t)d[7] << 24);
-    REG32(CAN1_BASE + CAN_TIR(mb)) = (f->id << 21) | (f->rtr ? CAN_TIR_RTR : 0u) | CAN_TIR_TXRQ;
+    REG32(CAN1_BASE + CAN_TDTR(mb)) = w[1];
+    REG32(CAN1_BASE + CAN_TDLR(mb)) = w[2];
+    REG32(CAN1_BASE + CAN_TDHR(mb)) = w[3];
+    REG32(CAN1_BASE + CAN_TIR(mb)) = w[0] | CAN_TIR_TXRQ;      /* request last */
     g_can.tx_frames++;
     return true;
 }
@@ -107,25 +97,15 @@ void CAN1_RX0_IRQHandler(void)
 {
     uint32_t n = 3u;   /* FIFO depth: never loop on a stuck FMP0 */
     while (n-- && (REG32(CAN1_BASE + CAN_RF0R) & CAN_RF0R_FMP0)) {
-        uint32_t rir = REG32(CAN1_BASE + CAN_RI0R);
-        uint32_t rdt = REG32(CAN1_BASE + CAN_RDT0R);
-        uint32_t lo = REG32(CAN1_BASE + CAN_RDL0R), hi = REG32(CAN1_BASE + CAN_RDH0R);
+        uint32_t w[4] = {REG32(CAN1_BASE + CAN_RI0R), REG32(CAN1_BASE + CAN_RDT0R),
+                         REG32(CAN1_BASE + CAN_RDL0R), REG32(CAN1_BASE + CAN_RDH0R)};
         REG32(CAN1_BASE + CAN_RF0R) = CAN_RF0R_RFOM0;   /* release the slot */
-        if (rir & (1u << 2)) continue;                   /* extended id: not CANopen here */
         uint8_t head = g_can.head, next = (uint8_t)((head + 1u) % TGT_CAN_RING);
         if (next == g_can.tail) {
             g_can.rx_overruns++;
             continue;
         }
-        sd_can_frame_t *f = &g_can.ring[head];
-        f->id = rir >> 21;
-        f->rtr = (uint8_t)((rir >> 1) & 1u);
-        f->dlc = (uint8_t)(rdt & 0xFu);
-        if (f->dlc > 8u) f->dlc = 8u;
-        for (uint32_t i = 0; i < 4u; i++) {
-            f->data[i] = (uint8_t)(lo >> (8u * i));
-            f->data[4u + i] = (uint8_t)(hi >> (8u * i));
-        }
+        if (!tgt_can_unpack(w, &g_can.ring[head])) continue;   /* extended id: not CANopen */
         g_can.head = next;
         g_can.rx_frames++;
     }

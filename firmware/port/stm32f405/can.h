@@ -30,7 +30,8 @@ typedef struct tgt_can_status {
     uint32_t tx_frames;
 } tgt_can_status_t;
 
-#define TGT_CAN_RING 32u        /* frames buffered between the RX IRQ and the main loop */
+#define TGT_CAN_RING 32u
+#define TGT_CAN_BITRATE 1000000u        /* frames buffered between the RX IRQ and the main loop */
 
 /* node_id 1..127 sets up the acceptance filters (see can.c); 0 = accept all. */
 tgt_can_err_t tgt_can_init(uint8_t node_id);

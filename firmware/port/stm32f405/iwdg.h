@@ -11,6 +11,9 @@
  * not read back (no watchdog: reported, the firmware runs on). */
 bool tgt_iwdg_start(uint32_t timeout_ms);
 void tgt_iwdg_kick(void);
+/* Prescaler (PR 0..6 = /4../256) and reload (1..4095) for timeout_ms on the
+ * nominal 32 kHz LSI; returns the timeout they give in ms. Pure. */
+uint32_t tgt_iwdg_calc(uint32_t timeout_ms, uint32_t *pr, uint32_t *rlr);
 /* The last reset was caused by the watchdog (read once at boot, then cleared). */
 bool tgt_iwdg_caused_reset(void);
 

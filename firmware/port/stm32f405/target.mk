@@ -32,7 +32,7 @@ TGT_HAVE_NODE := $(if $(and $(strip $(APP_SRCS)),$(wildcard firmware/app/node_ap
 TGT_FW_SRCS := $(CORE_SRCS) $(if $(filter 1,$(TGT_HAVE_NODE)),$(CO_SRCS) $(APP_SRCS))
 
 TGT_DRV_SRCS := $(addprefix $(TGT_DIR)/,startup.c clock.c gpio.c usart.c systick.c pwm.c adc.c \
-  encoder.c can.c iwdg.c flash.c port_f405.c)
+  encoder.c can.c can_bits.c iwdg.c flash.c port_f405.c)
 TGT_APP_SRCS := $(TGT_DRV_SRCS) $(TGT_DIR)/main.c \
   $(if $(filter 1,$(TGT_HAVE_CORE)),$(TGT_DIR)/control.c $(TGT_DIR)/isr.c)
 TGT_SLOT_ADDR := $(if $(filter B,$(TGT_SLOT)),0x08080000,0x08020000)
