@@ -282,6 +282,56 @@ def summarize(name: str, *, duration_s: float = 3600.0, seed: int = 0, sensor: s
     return out
 
 
+def plot(path, *, seed: int = 0) -> None:
+    """Spectra, transfer functions, the irregular deck motion and the estimator at
+    work on irregular-noise, in one PNG (docs/ship-motion.png)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+    w = np.linspace(0.2, 3.0, 600)
+    a = ax[0, 0]
+    a.plot(w, sea.jonswap(w, DEFAULT_HS_M, DEFAULT_TP_S), label="JONSWAP, gamma 3.3")
+    a.plot(w, sea.pierson_moskowitz(w, DEFAULT_HS_M, DEFAULT_TP_S), label="Pierson-Moskowitz")
+    c = sea.discretise(DEFAULT_HS_M, DEFAULT_TP_S, seed)
+    a.plot(c.omega, c.amp**2 / (2 * c.d_omega), ".", ms=3, label=f"{c.omega.size} components (seed {seed})")
+    a.set(xlabel="omega [rad/s]", ylabel="S [m^2 s/rad]", title=f"Hs {DEFAULT_HS_M} m, Tp {DEFAULT_TP_S} s")
+    a.legend()
+    a = ax[0, 1]
+    heave, roll, pitch = ship.rao(w, math.radians(DEFAULT_HEADING_DEG))
+    a.plot(w, np.abs(heave), label="heave [m/m]")
+    a.plot(w, np.degrees(np.abs(pitch)), label="pitch [deg/m]")
+    a.plot(w, np.degrees(np.abs(roll)), label="roll [deg/m]")
+    a.set(xlabel="omega [rad/s]", title=f"Table 2 ship, beta {DEFAULT_HEADING_DEG:g} deg, U 0 (full scale)")
+    a.legend()
+    sc = make_scenario("irregular-noise", seed=seed)
+    t = np.arange(0.0, 120.0, 0.005)
+    m = sc.deck_motion(t)
+    a = ax[1, 0]
+    a.plot(t, 1e3 * m.heave_m, label="heave [mm] (ship / 10)")
+    a.plot(t, np.degrees(m.roll_rad) * 10, label="roll [deg x 10]")
+    a.plot(t, np.degrees(m.pitch_rad) * 10, label="pitch [deg x 10]")
+    a.set(xlabel="t [s]", title="irregular deck motion")
+    a.legend(loc="upper right")
+    sen, est = sc.make_sensor(seed), sc.make_estimator()
+    y = np.array(sen.measure(t, m))
+    filt = np.empty(t.size)
+    for i in range(t.size):
+        est.update(t[i], y[0, i], y[1, i], y[2, i])
+        filt[i] = est.predict(0.0)[0]
+    sl = (t >= 60.0) & (t < 75.0)
+    a = ax[1, 1]
+    a.plot(t[sl], 1e3 * y[0, sl], ".", ms=2, color="0.7", label="measured (10 % noise)")
+    a.plot(t[sl], 1e3 * m.heave_m[sl], "k", lw=1, label="true")
+    a.plot(t[sl], 1e3 * filt[sl], "r", lw=1, label="DeckEstimator")
+    a.set(xlabel="t [s]", ylabel="heave [mm]", title="irregular-noise: heave estimate")
+    a.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     """python -m stilldeck_emu.scenarios: print the figures of docs/ship-motion.md."""
     import argparse
@@ -296,8 +346,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="sea and sensor seed (default 0)")
     ap.add_argument("--sensor", choices=SENSORS, default="ideal")
     ap.add_argument("--json", action="store_true", help="one JSON object per case")
+    ap.add_argument("--plot", metavar="PNG", help="also write the overview figure (docs/ship-motion.png)")
     args = ap.parse_args(argv)
     try:
+        if args.plot:
+            plot(args.plot, seed=args.seed)
         for name in args.scenario or SCENARIOS:
             s = summarize(name, duration_s=args.duration, seed=args.seed, sensor=args.sensor)
             if args.json:

@@ -24,11 +24,12 @@ Roll: a one-degree-of-freedom oscillator with natural period T4 and relative
 damping zeta4 (the simplified roll model of MSS): C44 = rho g nabla GM,
 M44 = C44 / w4^2, B44 = 2 zeta4 w4 M44, and a wave moment from the Haskind
 relation, |M| = |sin(beta)| sqrt(rho g^2 B44 / w_e) per metre of wave
-amplitude, capped by the quasi-static wave-slope moment C44 k |sin(beta)|:
-with a constant B44 the Haskind estimate grows as w_e^-1/2 for long waves,
-where the hull in fact just follows the (vanishing) wave slope; the cap takes
-over below about 0.55 rad/s for this vessel, where JONSWAP holds almost no
-energy. roll = M / C44 * D4(w_e), D4 = w4^2 / (w4^2 - w_e^2 + 2 j zeta4 w4 w_e).
+amplitude, blended with the quasi-static wave-slope moment S = C44 k |sin(beta)|
+as M = (H^-2 + S^-2)^-1/2 (a smooth minimum of the two): with a constant B44
+the Haskind estimate H grows as w_e^-1/2 for long waves, where the hull in fact
+just follows the (vanishing) wave slope. The slope takes over below about
+0.55 rad/s for this vessel, where JONSWAP holds almost no energy; at the roll
+resonance the blend is 2.4 % below H. roll = M / C44 * D4(w_e), D4 = w4^2 / (w4^2 - w_e^2 + 2 j zeta4 w4 w_e).
 
 Signs and phases (x forward, y to port, z up; roll positive port side up,
 pitch positive bow down, as in eq. 1 of the reference paper): the wave at the
@@ -143,7 +144,8 @@ def roll_rao(omega, beta_rad: float, speed_mps: float = 0.0,
     b44 = 2.0 * vessel.roll_damping * w4 * m44
     haskind = np.sqrt(b44 * RHO_SEA * GRAVITY**2 / we)
     slope = c44 * w**2 / GRAVITY
-    moment = np.abs(np.sin(beta_rad)) * np.minimum(haskind, slope)
+    with np.errstate(divide="ignore"):
+        moment = np.abs(np.sin(beta_rad)) / np.sqrt(haskind**-2.0 + slope**-2.0)
     # Moment in phase with the athwart-ship slope (positive roll = port up):
     # slope of the wave along y at y = 0 is Re(-j k sin b a e^{jwt}).
     phase = -1j * np.sign(np.sin(beta_rad))
