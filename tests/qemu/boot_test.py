@@ -8,6 +8,9 @@ reads USART1 (QEMU's first -serial) for a bounded time and checks:
     lines, their time stamps and loop counts strictly increasing, about one
     per second of guest time (loops ~= milliseconds),
   - no fault handler ran (the guest would go silent).
+With --app-b it then checks the boot stub's slot choice: B alone boots B,
+A+B boots A, A+B with the boot-control word "prefer B" boots B, A alone with
+"prefer B" falls back to A, and no application at all stays silent.
 Exit status 0 = pass; the captured output is printed either way.
 """
 import argparse
@@ -22,21 +25,30 @@ BANNER = re.compile(r"StillDeck drive firmware v(\S+) \(stm32f405, slot ([AB])\)
 ALIVE = re.compile(r"alive t=(\d+) loops=(\d+) isr=(\d+) can=(\S+)")
 
 
-def run(args):
+def run(args, apps=None, extra=(), min_alive=None, timeout=None, until_banner=False):
+    apps = [args.app] if apps is None else apps
+    min_alive = args.min_alive if min_alive is None else min_alive
+    timeout = args.timeout if timeout is None else timeout
     cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
-           "-serial", "stdio", "-kernel", args.boot, "-device", f"loader,file={args.app}"]
+           "-serial", "stdio", "-kernel", args.boot]
+    for a in apps:
+        cmd += ["-device", f"loader,file={a}"]
+    cmd += list(extra)
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     out = b""
     try:
-        while time.monotonic() - t0 < args.timeout:
+        while time.monotonic() - t0 < timeout:
             r, _, _ = select.select([proc.stdout], [], [], 0.2)
             if r:
                 chunk = os.read(proc.stdout.fileno(), 4096)
                 if not chunk:
                     break
                 out += chunk
-                if len(ALIVE.findall(out.decode("latin-1"))) >= args.min_alive:
+                text = out.decode("latin-1")
+                if until_banner and "main loop:" in text:
+                    break
+                if len(ALIVE.findall(text)) >= min_alive:
                     break
             elif proc.poll() is not None:
                 break
@@ -72,11 +84,46 @@ def check(text, args):
     return errors
 
 
+T_START = time.monotonic()
+
+
+def slot_cases(args):
+    """Boot stub slot selection; the boot-control word is loaded as a raw file."""
+    import tempfile
+    errors = []
+    with tempfile.TemporaryDirectory() as tmp:
+        bctl = os.path.join(tmp, "bctl.bin")
+        with open(bctl, "wb") as f:
+            f.write(b"\x42\x42\x42\x42")          # TGT_BCTL_PREFER_B
+        prefer_b = ["-device", f"loader,file={bctl},addr=0x08010000,force-raw=on"]
+        cases = [
+            ("B alone", [args.app_b], [], "B"),
+            ("A and B", [args.app, args.app_b], [], "A"),
+            ("A and B, prefer B", [args.app, args.app_b], prefer_b, "B"),
+            ("A alone, prefer B", [args.app], prefer_b, "A"),
+            ("no application", [], [], None),
+        ]
+        for name, apps, extra, want in cases:
+            text, secs = run(args, apps, extra, timeout=2.0 if want is None else 10.0,
+                             until_banner=want is not None)
+            m = BANNER.search(text)
+            got = m.group(2) if m else None
+            ok = got == want and (want is None or "main loop:" in text)
+            if want is None and text.strip():
+                ok = False
+            print(f"test-qemu-boot: slot case {name!r}: {'slot ' + got if got else 'silent'} "
+                  f"({secs:.1f} s) {'ok' if ok else 'FAIL'}")
+            if not ok:
+                errors.append(f"slot case {name!r}: expected {want or 'silence'}, got {got or 'silence'}: {text[:200]!r}")
+    return errors
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--qemu", default="qemu-system-arm")
     ap.add_argument("--boot", required=True)
-    ap.add_argument("--app", required=True)
+    ap.add_argument("--app", required=True, help="application image linked for slot A")
+    ap.add_argument("--app-b", help="the same application linked for slot B: also check the slot choice")
     ap.add_argument("--version", required=True)
     ap.add_argument("--node-id", type=int, required=True)
     ap.add_argument("--min-alive", type=int, default=3)
@@ -85,6 +132,9 @@ def main():
     text, secs = run(args)
     sys.stdout.write(text if text.endswith("\n") else text + "\n")
     errors = check(text, args)
+    if args.app_b:
+        errors += slot_cases(args)
+        secs = time.monotonic() - T_START
     for e in errors:
         print(f"test-qemu-boot: FAIL: {e}", file=sys.stderr)
     if errors:

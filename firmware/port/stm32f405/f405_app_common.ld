@@ -3,6 +3,8 @@
  * the slot start is 128K-aligned), then the image header the boot stub checks. */
 ENTRY(Reset_Handler)
 
+tgt_slot_origin = ORIGIN(SLOT);
+
 TGT_STACK_SIZE = 4K;
 
 SECTIONS

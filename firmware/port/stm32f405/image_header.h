@@ -16,6 +16,11 @@
 #define TGT_RAM_START         0x20000000u
 #define TGT_RAM_END           0x20020000u
 
+/* Start of the slot this image is linked for (linker script symbol): the
+ * same objects link into slot A or B. */
+extern const uint32_t tgt_slot_origin[];
+#define TGT_RUN_SLOT ((uint32_t)(uintptr_t)tgt_slot_origin)
+
 typedef struct tgt_image_header {
     uint32_t magic;          /* TGT_IMAGE_MAGIC */
     uint32_t hdr_version;    /* 1 */

@@ -90,14 +90,14 @@ int main(void)
     bool wd_reset = tgt_iwdg_caused_reset();
 
     say("\nStillDeck drive firmware v" TGT_VERSION " (stm32f405");
-    say(TGT_SLOT_ORIGIN == TGT_SLOT_A ? ", slot A)" : ", slot B)");
+    say(TGT_RUN_SLOT == TGT_SLOT_A ? ", slot A)" : ", slot B)");
     say_kv(" node-id ", TGT_NODE_ID);
     say("\nclock: ");
     say((clk & TGT_CLK_HSI_FALLBACK) ? "HSI 16 MHz (HSE start-up timed out)" : "HSE 8 MHz");
     say((clk & TGT_CLK_PLL_UNLOCKED) ? ", PLL lock timed out\n" : " -> PLL 168 MHz\n");
     if (wd_reset) say("reset: by the independent watchdog\n");
 
-    tgt_port_init(&g_port, &g_port_ctx, TGT_SLOT_ORIGIN);
+    tgt_port_init(&g_port, &g_port_ctx, TGT_RUN_SLOT);
 
     sd_drive_t *drive = 0;
 #if TGT_HAVE_CORE

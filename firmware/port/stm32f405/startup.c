@@ -68,7 +68,7 @@ __attribute__((section(".image_header"), used))
 const tgt_image_header_t tgt_image_header = {
     .magic = TGT_IMAGE_MAGIC,
     .hdr_version = 1u,
-    .slot_origin = TGT_SLOT_ORIGIN,
+    .slot_origin = (uint32_t)(uintptr_t)tgt_slot_origin,
     .image_end = (uint32_t)(uintptr_t)&_image_end,
     .version = TGT_VERSION,
 };

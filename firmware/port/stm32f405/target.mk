@@ -2,8 +2,8 @@
 # Makefile. Builds the boot stub and the application for slot A (or B), the
 # QEMU checks (boot, bit-exactness) and the Cortex-M4 instruction benchmark.
 #
-#   make target            build/target/stilldeck-f405.{elf,bin,hex} + boot stub, size
-#   make flash             OpenOCD (ST-LINK); TGT_FLASHER=st-flash for stlink-tools
+#   make target            build/target/stilldeck-f405.{elf,bin,hex} (slot A), -b (slot B), boot stub, size
+#   make flash             OpenOCD (ST-LINK); TGT_FLASHER=st-flash for stlink-tools; TGT_SLOT=B
 #   make test-qemu-boot    banner + alive lines on -M netduinoplus2
 #   make test-qemu-bitexact  Cortex-M4 core outputs == host outputs, bit for bit
 #   make bench-target      instructions per call from QEMU's execution trace
@@ -37,9 +37,10 @@ TGT_APP_SRCS := $(TGT_DRV_SRCS) $(TGT_DIR)/main.c \
   $(if $(filter 1,$(TGT_HAVE_CORE)),$(TGT_DIR)/control.c $(TGT_DIR)/isr.c)
 TGT_SLOT_ADDR := $(if $(filter B,$(TGT_SLOT)),0x08080000,0x08020000)
 TGT_DEFS := -DTGT_VERSION='"$(TGT_VERSION)"' -DTGT_NODE_ID=$(TGT_NODE_ID) \
-  -DTGT_SLOT_ORIGIN=$(TGT_SLOT_ADDR)u -DTGT_HAVE_CORE=$(TGT_HAVE_CORE) -DTGT_HAVE_NODE=$(TGT_HAVE_NODE)
+  -DTGT_HAVE_CORE=$(TGT_HAVE_CORE) -DTGT_HAVE_NODE=$(TGT_HAVE_NODE)
 
 TGT_ELF := $(TGT_BUILD)/stilldeck-f405.elf
+TGT_ELF_B := $(TGT_BUILD)/stilldeck-f405-b.elf
 TGT_BOOT_ELF := $(TGT_BUILD)/stilldeck-boot.elf
 TGT_OBJDIR := $(TGT_BUILD)/obj
 TGT_APP_OBJS := $(patsubst %.c,$(TGT_OBJDIR)/%.o,$(TGT_APP_SRCS) $(TGT_FW_SRCS))
@@ -53,9 +54,12 @@ $(TGT_OBJDIR)/%.o: %.c $(TGT_FLAGS_STAMP)
 	@mkdir -p $(@D)
 	$(TGT_CC) $(TGT_CFLAGS) $(TGT_DEFS) $(TGT_INC) -MMD -MP -c $< -o $@
 
-$(TGT_ELF): $(TGT_APP_OBJS) $(TGT_DIR)/slot_a.ld $(TGT_DIR)/slot_b.ld $(TGT_DIR)/f405_app_common.ld $(TGT_DIR)/f405_map.ld
-	$(TGT_CC) $(TGT_LDFLAGS) -T$(if $(filter B,$(TGT_SLOT)),slot_b.ld,slot_a.ld) \
-	  -Wl,-Map=$(TGT_BUILD)/stilldeck-f405.map $(TGT_APP_OBJS) $(TGT_LDLIBS) -o $@
+# The same objects, linked for slot A (the default image) and for slot B
+# (what a firmware update writes while A runs).
+$(TGT_ELF): $(TGT_APP_OBJS) $(TGT_DIR)/slot_a.ld $(TGT_DIR)/f405_app_common.ld $(TGT_DIR)/f405_map.ld
+	$(TGT_CC) $(TGT_LDFLAGS) -Tslot_a.ld -Wl,-Map=$(TGT_BUILD)/stilldeck-f405.map $(TGT_APP_OBJS) $(TGT_LDLIBS) -o $@
+$(TGT_ELF_B): $(TGT_APP_OBJS) $(TGT_DIR)/slot_b.ld $(TGT_DIR)/f405_app_common.ld $(TGT_DIR)/f405_map.ld
+	$(TGT_CC) $(TGT_LDFLAGS) -Tslot_b.ld -Wl,-Map=$(TGT_BUILD)/stilldeck-f405-b.map $(TGT_APP_OBJS) $(TGT_LDLIBS) -o $@
 
 $(TGT_BOOT_ELF): $(TGT_OBJDIR)/$(TGT_DIR)/boot/boot.o $(TGT_DIR)/boot/boot.ld $(TGT_DIR)/f405_map.ld
 	$(TGT_CC) $(TGT_LDFLAGS) -T$(TGT_DIR)/boot/boot.ld $< -o $@
@@ -65,30 +69,31 @@ $(TGT_BUILD)/%.bin: $(TGT_BUILD)/%.elf
 $(TGT_BUILD)/%.hex: $(TGT_BUILD)/%.elf
 	$(TGT_OBJCOPY) -O ihex $< $@
 
-TGT_IMAGES := $(TGT_ELF) $(TGT_ELF:.elf=.bin) $(TGT_ELF:.elf=.hex) \
+TGT_IMAGES := $(TGT_ELF) $(TGT_ELF:.elf=.bin) $(TGT_ELF:.elf=.hex) $(TGT_ELF_B) $(TGT_ELF_B:.elf=.bin) \
   $(TGT_BOOT_ELF) $(TGT_BOOT_ELF:.elf=.bin) $(TGT_BOOT_ELF:.elf=.hex)
 
 .PHONY: target tgt-images flash test-qemu-boot test-qemu-bitexact
 target: tgt-images
-	@$(TGT_SIZE) $(TGT_BOOT_ELF) $(TGT_ELF)
+	@$(TGT_SIZE) $(TGT_BOOT_ELF) $(TGT_ELF) $(TGT_ELF_B)
 tgt-images: $(TGT_IMAGES)
 BUILD_TARGETS += tgt-images
 
 # ---- flashing (docs/flashing.md; needs an ST-LINK and a board) ---------------
 TGT_FLASHER ?= openocd
+TGT_FLASH_ELF := $(if $(filter B,$(TGT_SLOT)),$(TGT_ELF_B),$(TGT_ELF))
 TGT_OPENOCD_CFG ?= -f interface/stlink.cfg -f target/stm32f4x.cfg
 flash: $(TGT_IMAGES)
 ifeq ($(TGT_FLASHER),st-flash)
 	st-flash write $(TGT_BOOT_ELF:.elf=.bin) 0x08000000
-	st-flash --reset write $(TGT_ELF:.elf=.bin) $(TGT_SLOT_ADDR)
+	st-flash --reset write $(TGT_FLASH_ELF:.elf=.bin) $(TGT_SLOT_ADDR)
 else
 	openocd $(TGT_OPENOCD_CFG) -c "program $(TGT_BOOT_ELF) verify" \
-	  -c "program $(TGT_ELF) verify reset exit"
+	  -c "program $(TGT_FLASH_ELF) verify reset exit"
 endif
 
 # ---- QEMU boot check -----------------------------------------------------------
 test-qemu-boot: $(TGT_IMAGES)
-	$(TGT_PY) tests/qemu/boot_test.py --qemu $(TGT_QEMU) --boot $(TGT_BOOT_ELF) --app $(TGT_ELF) \
+	$(TGT_PY) tests/qemu/boot_test.py --qemu $(TGT_QEMU) --boot $(TGT_BOOT_ELF) --app $(TGT_ELF) --app-b $(TGT_ELF_B) \
 	  --version $(TGT_VERSION) --node-id $(TGT_NODE_ID)
 TEST_LATE_TARGETS += test-qemu-boot
 
