@@ -10,7 +10,7 @@ EMU_FW_LIB      := $(BUILD)/host/libstilldeck_fw.so
 EMU_KERNEL_SRCS := emulator/kernel/hil.c
 EMU_KERNEL_HDRS := emulator/kernel/hil.h firmware/core/drive_api.h
 # Demo comparison length per case (8 runs); keeps `make demo` within ~10 min here.
-EMU_DEMO_DURATION ?= 30
+EMU_DEMO_DURATION ?= 60
 EMU_BENCH_DURATION ?= 10
 
 $(EMU_HIL_LIB): $(EMU_KERNEL_SRCS) $(EMU_KERNEL_HDRS) $(EMU_FW_LIB)
@@ -26,7 +26,7 @@ bench-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
 	@$(PY) -m stilldeck_emu.bench --duration $(EMU_BENCH_DURATION)
 
 demo-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
-	$(VENV)/bin/stilldeck-emu compare --duration $(EMU_DEMO_DURATION)
+	$(VENV)/bin/stilldeck-emu compare --duration $(EMU_DEMO_DURATION) --setpoints both
 
 # The kernel links the firmware library, whose rule lives in the core
 # engineer's firmware/port/host/host.mk; without it there is nothing to link.

@@ -99,6 +99,16 @@ def _sim_config(args):
     cfg = SimConfig()
     if getattr(args, "vbus", None) is not None:
         cfg.vbus_v = args.vbus
+    if getattr(args, "adc_noise", None) is not None:
+        cfg.adc_noise_counts = args.adc_noise
+    if getattr(args, "adc_offset", None) is not None:
+        cfg.adc_offset_counts = (args.adc_offset,) * 12
+    if getattr(args, "encoder_cpr", None) is not None:
+        cfg.encoder_cpr = args.encoder_cpr
+    if getattr(args, "coulomb", None) is not None:
+        cfg.friction.coulomb_nm = args.coulomb
+    if getattr(args, "viscous", None) is not None:
+        cfg.friction.viscous_nms = args.viscous
     if getattr(args, "setpoints", "predictive") == "plain":
         cfg.feedforward = False
         cfg.lookahead_s = 0.0
@@ -120,13 +130,26 @@ def cmd_run(args):
         d = _can_cli.run_via_can(args)
         _print_run(d, args.json)
         return 0
-    res = run_direct(args, progress=None if not args.json else None)
+    res = run_direct(args)
+    _warn_faults(res)
     d = res.to_json()
     if args.out:
         from . import report
         report.write_run(res, Path(args.out), _make_scenario(args))
     _print_run(d, args.json)
     return 0
+
+
+def _warn_faults(res):
+    if any(res.faults):
+        from .fw import FAULT_NAMES
+        legs = ["leg %d: %s" % (i + 1, "+".join(n for b, n in FAULT_NAMES.items() if f & b) or hex(f))
+                for i, f in enumerate(res.faults) if f]
+        print("%s: warning: drive faults latched during %s/%s (%s)" % (PROG, res.scenario, res.controller,
+                                                                       ", ".join(legs)), file=sys.stderr)
+    if res.range_errors:
+        print("%s: warning: %d setpoints rejected outside the soft limits" % (PROG, res.range_errors),
+              file=sys.stderr)
 
 
 def _print_run(d, as_json):
@@ -162,6 +185,7 @@ def cmd_compare(args):
                     results[(case, ctl)] = _can_cli.run_via_can(ns)
                 else:
                     results[(case, ctl)] = run_direct(ns, case, ctl)
+                    _warn_faults(results[(case, ctl)])
         tables[mode] = results
         print("\n%s setpoints:" % mode)
         print(report.compare_table(results))
@@ -209,6 +233,37 @@ def _add_common(p):
                    help="DC-bus voltage of the drives, V (default 310)")
 
 
+def _nonneg_float(text):
+    v = _finite(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError("must be >= 0, got %r" % text)
+    return v
+
+
+def _cpr(text):
+    try:
+        v = int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError("not an integer: %r" % text) from None
+    if not 20 <= v <= (1 << 24):
+        raise argparse.ArgumentTypeError("must be in 20..16777216 counts per revolution, got %r" % text)
+    return v
+
+
+def _add_plant(p):
+    g = p.add_argument_group("plant options")
+    g.add_argument("--adc-noise", type=_nonneg_float, metavar="COUNTS",
+                   help="Gaussian noise std on each phase-current sample, ADC counts (default 0)")
+    g.add_argument("--adc-offset", type=_finite, metavar="COUNTS",
+                   help="offset on every phase-current channel, ADC counts (default 0)")
+    g.add_argument("--encoder-cpr", type=_cpr, metavar="N",
+                   help="encoder counts per motor revolution (default: the drive's, 16384)")
+    g.add_argument("--coulomb", type=_nonneg_float, metavar="NM",
+                   help="Coulomb friction on each motor shaft, N m (default 0)")
+    g.add_argument("--viscous", type=_nonneg_float, metavar="NMS",
+                   help="extra viscous friction on each motor shaft, N m s/rad (default 0; B is always on)")
+
+
 def _add_setpoints(p, both=False):
     choices = ("predictive", "plain", "both") if both else ("predictive", "plain")
     p.add_argument("--setpoints", choices=choices, default="predictive",
@@ -236,6 +291,7 @@ def build_parser():
     run.add_argument("--json", action="store_true", help="print one JSON object")
     _add_common(run)
     _add_setpoints(run)
+    _add_plant(run)
     _add_sea(run)
     run.set_defaults(func=cmd_run)
 
@@ -250,6 +306,7 @@ def build_parser():
     cmp_.add_argument("--no-write", action="store_true", help="print the table only")
     _add_common(cmp_)
     _add_setpoints(cmp_, both=True)
+    _add_plant(cmp_)
     _add_sea(cmp_)
     cmp_.set_defaults(func=cmd_compare)
 
@@ -281,7 +338,6 @@ def main(argv=None):
         return 130
     except Exception as e:  # noqa: BLE001 - one clear line instead of a traceback
         from .kernel import KernelMissing
-        name = type(e).__name__
         if isinstance(e, (KernelMissing, FileNotFoundError, OSError, RuntimeError, ValueError)):
             print("%s: error: %s" % (PROG, e), file=sys.stderr)
             return 1

@@ -61,6 +61,13 @@ def _plt():
     return plt
 
 
+def _decimated(mask, max_points=6000):
+    """Indices of the True entries of mask, thinned to at most max_points (plots only)."""
+    idx = np.flatnonzero(mask)
+    step = max(1, len(idx) // max_points)
+    return idx[::step]
+
+
 def plot_deviation(runs: dict, path: Path, title: str):
     """Figures 8-10 style: per direction, the top platform's motion without
     compensation (black, right axis) and the residual with each controller."""
@@ -69,14 +76,14 @@ def plot_deviation(runs: dict, path: Path, title: str):
     colors = {"pid": "tab:red", "bppid": "tab:blue"}
     labels = {"pid": "PID", "bppid": "BP-PID"}
     any_run = next(iter(runs.values()))
-    w = any_run.window()          # after the ramp-in: what the metrics see
+    w = _decimated(any_run.window())     # after the ramp-in: what the metrics see
     for k, (key, name, unit) in enumerate(DIRS):
         ax = axes[k]
         ax2 = ax.twinx()
         ax2.plot(any_run.t[w], any_run.uncomp[w, k], color="0.3", lw=0.8, label="no compensation")
         ax2.set_ylabel("uncompensated %s [%s]" % (name, unit), color="0.3")
         for ctl, r in runs.items():
-            ww = r.window()
+            ww = _decimated(r.window())
             ax.plot(r.t[ww], r.top[ww, k], color=colors.get(ctl, None), lw=0.8, label=labels.get(ctl, ctl))
         ax.set_ylabel("residual %s [%s]" % (name, unit))
         ax.grid(alpha=0.3)
@@ -191,6 +198,27 @@ MODE_TEXT = {
 }
 
 
+def _fault_names(bits):
+    names = {1: "overcurrent", 2: "overspeed", 4: "stroke limit", 8: "following error",
+             16: "bus overvoltage", 32: "bus undervoltage", 64: "config"}
+    return "+".join(n for b, n in names.items() if bits & b) or hex(bits)
+
+
+NOTES = [
+    "## Reading the table", "",
+    "* Differences to the paper's PID figures come mostly from the setpoint path: with predictive "
+    "setpoints the deck motion is predicted one CSP cycle ahead and each drive gets a velocity "
+    "feed-forward. The plain-setpoint table removes both, so the position loop alone does the "
+    "tracking. The sensor is ideal in both (as in the paper) except for the noise cases.",
+    "* Regular cases at 310 V: legs 3 and 4 need up to 197 rad/s; the firmware's voltage limit "
+    "(0.96 Vdc/sqrt 3 = 172 V phase peak) allows about 188 rad/s, so those legs saturate for a "
+    "moment near each velocity peak: the spikes in the regular-case plots. A higher bus (`--vbus 380`) "
+    "removes them.",
+    "* Noise cases: the heave residual is dominated by the sensor noise left after the "
+    "DeckEstimator (docs/ship-motion.md), which neither position loop can remove.",
+]
+
+
 def write_results(tables, path: Path, args=None):
     """docs/results.md with the tables (one per setpoint mode), run facts and the
     plots (docs/results/*.png). tables: {mode: {(case, controller): RunResult or dict}}."""
@@ -220,12 +248,26 @@ def write_results(tables, path: Path, args=None):
     for mode, results in tables.items():
         lines += ["## %s setpoints" % mode.capitalize(), "", MODE_TEXT.get(mode, ""), ""]
         lines += _md_table(results)
-        lines += ["", "| case | controller | duration s | wall s | realtime factor |", "|---|---|---|---|---|"]
+        lines += ["", "| case | controller | duration s | wall s | realtime factor | drive faults |",
+                  "|---|---|---|---|---|---|"]
         for (case, ctl), r in results.items():
             d = _metrics(r)
-            lines.append("| %s | %s | %g | %.2f | %.1f |" % (case, ctl, d["duration_s"], d["wall_s"],
-                                                            d["realtime_factor"] or 0))
+            faults = getattr(r, "faults", None)
+            ftxt = "none" if not faults or not any(faults) else ", ".join(
+                "leg %d: %s" % (i + 1, _fault_names(f)) for i, f in enumerate(faults) if f)
+            lines.append("| %s | %s | %g | %.2f | %.1f | %s |" % (case, ctl, d["duration_s"], d["wall_s"],
+                                                                 d["realtime_factor"] or 0, ftxt))
         lines.append("")
+    lines += NOTES
+    for mode, results in tables.items():
+        rows = compare_rows(results)
+        wins = sum(r["bppid"] < r["pid"] for r in rows)
+        lines.append("* %s setpoints: BP-PID has the lower RMSE in %d of %d rows (heave: %s)." % (
+            mode.capitalize(), wins, len(rows),
+            ", ".join("%s %s" % (r["case"], "BP-PID" if r["bppid"] < r["pid"] else "PID")
+                      for r in rows if r["direction"].startswith("heave"))))
+    lines += ["* Why BP-PID does what it does here, and the 380 V figures: docs/emulator.md, "
+              "\"Results\".", ""]
     for mode, results in tables.items():
         cases = []
         for (case, _c) in results:

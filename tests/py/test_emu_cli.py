@@ -87,3 +87,16 @@ def test_run_json_keys_and_out(tmp_path):
     assert 326 < float(rows[-1]["leg3_mm"]) < 526
     for png in ("deviation.png", "gains.png"):
         assert (tmp_path / png).stat().st_size > 1000
+
+
+@needs_libs
+def test_compare_writes_results(tmp_path):
+    out = tmp_path / "results.md"
+    p = _run("compare", "--duration", "2", "--results", str(out), timeout=170)
+    assert p.returncode == 0, p.stderr
+    assert "paper BP-PID" in p.stdout and p.stdout.count("heave [mm]") == 4
+    text = out.read_text()
+    for case in ("regular", "irregular", "regular-noise", "irregular-noise"):
+        assert "| %s | heave [mm] |" % case in text
+        assert (tmp_path / "results" / ("predictive_%s_deviation.png" % case)).stat().st_size > 1000
+    assert "0.1123" in text      # the paper's irregular BP-PID heave figure beside ours
