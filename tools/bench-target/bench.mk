@@ -4,8 +4,8 @@
 TGT_BENCH_DIR   := tools/bench-target
 TGT_BENCH_BUILD := $(TGT_BUILD)/bench
 TGT_BENCH_TICKS ?= 2000
-TGT_BENCH_OBJS  := $(patsubst %.c,$(TGT_OBJDIR)/%.o,$(TGT_DIR)/startup.c $(TGT_DIR)/isr.c $(TGT_DIR)/control.c \
-  $(TGT_DIR)/pwm.c $(TGT_DIR)/adc.c $(TGT_DIR)/gpio.c $(TGT_BENCH_DIR)/bench_main.c \
+TGT_BENCH_OBJS  := $(patsubst %.c,$(TGT_OBJDIR)/%.o,$(TGT_DRV_SRCS) $(TGT_DIR)/isr.c $(TGT_DIR)/control.c \
+  $(TGT_BENCH_DIR)/bench_main.c \
   $(TGT_BX_DIR)/hx_io_semi.c $(TGT_FW_SRCS))
 
 $(TGT_OBJDIR)/$(TGT_BENCH_DIR)/bench_main.o: TGT_INC += -I$(TGT_BX_DIR)

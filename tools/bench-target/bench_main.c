@@ -13,7 +13,9 @@
 #include "hx_io.h"
 #include "bx_format.h"
 #include "isr.h"
+#include "image_header.h"
 #include "pwm.h"
+#include "port_f405.h"
 #include "drive_api.h"
 #include "drive.h"
 #include "fixmath.h"
@@ -37,6 +39,8 @@ MARK(isr_foc)       /* 20 kHz IRQ, current loop only */
 MARK(isr_speed)     /* ... with the speed loop (every speed_div ticks) */
 MARK(isr_pos)       /* ... with speed and position (BP-PID) loops: the worst case */
 MARK(isr_empty)     /* STIR of a disabled IRQ: the pend sequence without a handler */
+MARK(rd_replay)     /* the bench's read callbacks (ADC + encoder) */
+MARK(rd_hw)         /* the image's read callbacks: ADC1 JDR1..3 and TIM5 CNT registers */
 MARK(co_nmt)
 MARK(co_sdo)
 MARK(co_sync)
@@ -132,6 +136,26 @@ static void bench_modules(void)
     }
 }
 
+/* Both read paths once per call, so the IRQ figures can be restated for the
+ * register reads of the real port (count_trace.py: isr_20khz_worst_hw). */
+static void bench_reads(const sd_port_t *replay)
+{
+    static sd_port_t hw;
+    static tgt_port_ctx_t ctx;
+    tgt_port_init(&hw, &ctx, TGT_RUN_SLOT);
+    uint16_t a, b, c;
+    for (int k = 0; k < 32; k++) {
+        bm_rd_replay();
+        replay->read_adc(replay->ctx, &a, &b, &c);
+        g_sink = (int32_t)replay->read_encoder(replay->ctx);
+        bm_end();
+        bm_rd_hw();
+        hw.read_adc(hw.ctx, &a, &b, &c);
+        g_sink = (int32_t)hw.read_encoder(hw.ctx);
+        bm_end();
+    }
+}
+
 static void bench_isr(void)
 {
     static sd_port_t port;
@@ -177,6 +201,7 @@ static void bench_isr(void)
         }
     }
     hx_close(h);
+    bench_reads(&port);
     sd_signals_t s;
     sd_drive_signals(d, &s);
     if (!s.enabled || s.posctrl != SD_POSCTRL_BPPID || s.faults) fail("replay did not stay enabled in BP-PID");

@@ -124,6 +124,14 @@ def main():
                      "max": worst["max"], "from": worst["metric"], "budget": ISR_BUDGET,
                      "within_budget": worst["max"] <= ISR_BUDGET,
                      "what": "worst ADC IRQ over the replay; budget 10 % of 8400 cycles at 168 MHz"})
+    if isr and "rd_hw" in counts and "rd_replay" in counts:
+        # the bench feeds the IRQ through replay callbacks; restate the worst
+        # case with the image's register-reading callbacks instead
+        delta = statistics.median(counts["rd_hw"]) - statistics.median(counts["rd_replay"])
+        hw = worst["max"] + delta
+        rows.append({"bench": "target-m4", "metric": "isr_20khz_worst_hw", "unit": "instructions",
+                     "max": hw, "budget": ISR_BUDGET, "within_budget": hw <= ISR_BUDGET,
+                     "what": f"isr_20khz_worst with the register reads of the real port ({delta:+g})"})
     for r in rows:
         print(json.dumps(r))
     print(f"{'metric':24s} {'calls':>5s} {'mean':>8s} {'max':>6s} {'budget':>6s}", file=sys.stderr)
