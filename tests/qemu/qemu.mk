@@ -8,7 +8,7 @@ TGT_BX_BUILD := $(TGT_BUILD)/bitexact
 TGT_HOST_LIB := $(BUILD)/host/libstilldeck_fw.so
 TGT_BX_TICKS ?= 40000
 TGT_BX_HOST_FLAGS := $(CSTD) $(WARN) -O2 -Ifirmware/core -I$(TGT_BX_DIR)
-TGT_BX_HOST_LINK  := -L$(BUILD)/host -Wl,-rpath,$(ROOT)/$(BUILD)/host -lstilldeck_fw -lm
+TGT_BX_HOST_LINK  := -L$(BUILD)/host -Wl,-rpath,$(abspath $(BUILD)/host) -lstilldeck_fw -lm
 TGT_BX_HDRS := $(wildcard $(TGT_BX_DIR)/*.h firmware/core/*.h)
 TGT_BX_M4_OBJS := $(patsubst %.c,$(TGT_OBJDIR)/%.o,$(TGT_DIR)/startup.c \
   $(TGT_BX_DIR)/harness.c $(TGT_BX_DIR)/hx_io_semi.c $(TGT_BX_DIR)/main_m4.c $(CORE_SRCS))
