@@ -21,7 +21,8 @@ TGT_PY     := python3
 
 TGT_ARCH   := -mcpu=cortex-m4 -mthumb -mfloat-abi=soft
 # Shared by the image, the bit-exactness harness and the bench image.
-TGT_CFLAGS := $(TGT_ARCH) $(CSTD) $(WARN) -O2 -g -ffunction-sections -fdata-sections \
+TGT_OPT    ?= -O2
+TGT_CFLAGS := $(TGT_ARCH) $(CSTD) $(WARN) $(TGT_OPT) -g -ffunction-sections -fdata-sections \
   -fno-common -fstack-usage
 TGT_INC    := -Ifirmware/core -Ifirmware/canopen -Ifirmware/app -I$(TGT_DIR)
 TGT_LDFLAGS := $(TGT_ARCH) --specs=nano.specs -nostartfiles -Wl,--gc-sections -L$(TGT_DIR)

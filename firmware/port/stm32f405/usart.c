@@ -83,8 +83,8 @@ void tgt_usart_put_hex(uint32_t v, uint32_t digits)
     char buf[9];
     if (digits > 8u) digits = 8u;
     buf[digits] = '\0';
-    for (uint32_t i = digits; i-- > 0u;) {
-        buf[i] = "0123456789abcdef"[v & 0xFu];
+    for (uint32_t i = 0; i < digits; i++) {
+        buf[digits - 1u - i] = "0123456789abcdef"[v & 0xFu];
         v >>= 4;
     }
     tgt_usart_puts(buf);
