@@ -23,7 +23,8 @@ struct sd_node {
     uint32_t prog_crc;           /* running CRC-32 of a program download */
     uint32_t prog_bytes;
     uint8_t  node_id;
-    uint8_t  comm_fault;         /* CO_SRC_HEARTBEAT / CO_SRC_SYNC latched (0x6007 = 1) */
+    uint8_t  comm_fault;         /* CO_SRC_* of a loss latched as a fault (0x6007 = 1) until fault reset */
+    uint8_t  last_loss;          /* CO_SRC_* of the last communication loss (0x2006:4) */
     uint8_t  enable_fault;       /* the drive refused to enable */
     uint8_t  limit_active;       /* last CSP target was clamped to the soft limits */
     uint8_t  in_update;          /* re-entrancy guard of the state machine update */

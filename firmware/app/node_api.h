@@ -35,7 +35,7 @@ typedef struct sd_node_stats {
     uint8_t  ds402_state;      /* 0 not ready .. 7 fault, see docs/canopen/README.md */
     uint16_t statusword;
     uint8_t  error_register;
-    uint8_t  comm_fault;       /* 0 none, 1 heartbeat lost, 2 SYNC lost */
+    uint8_t  comm_fault;       /* latched communication fault (0x6007 = 1): 0 none, 1 heartbeat, 2 SYNC, 5 NMT */
 } sd_node_stats_t;
 
 size_t   sd_node_size(void);

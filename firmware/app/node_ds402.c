@@ -49,7 +49,7 @@ void sd_node_refresh(sd_node_t *n)
     r->live_signals_speed_ref_mrad_s = n->sig.speed_ref_mrad_s;
     r->posctrl_select = n->sig.posctrl;
     r->fault_info_faults = n->sig.faults;
-    r->fault_info_comm_fault = n->comm_fault;
+    r->fault_info_comm_fault = n->last_loss;
     /* New drive faults: one EMCY each. */
     newbits = n->sig.faults & ~n->reported_faults;
     for (i = 0; i < NFAULT; i++) {
@@ -172,6 +172,7 @@ void sd_node_on_sync(void *ctx, uint32_t period_us)
 static void comm_reaction(sd_node_t *n, uint8_t source)
 {
     co_od_ram_t *r = &n->co.ram;
+    n->last_loss = source;
     if (n->ds402.state != DS402_OPERATION_ENABLED) return;
     switch (r->abort_conn_option) {
     case 1:
@@ -190,7 +191,6 @@ static void comm_reaction(sd_node_t *n, uint8_t source)
     default:
         break;
     }
-    r->fault_info_comm_fault = source;
     sd_node_update(n);
 }
 
@@ -203,6 +203,6 @@ void sd_node_on_nmt(void *ctx, uint8_t from, uint8_t to)
 {
     sd_node_t *n = (sd_node_t *)ctx;
     /* Leaving operational with the power stage on counts as losing the master. */
-    if (from == CO_NMT_OPERATIONAL && to != CO_NMT_OPERATIONAL && n->node_id != 0u)
-        comm_reaction(n, CO_SRC_HEARTBEAT);
+    if (from == CO_NMT_OPERATIONAL && to != CO_NMT_OPERATIONAL)
+        comm_reaction(n, CO_SRC_NMT);
 }

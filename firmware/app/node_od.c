@@ -138,6 +138,7 @@ void sd_node_on_reset(void *ctx, uint8_t what)
     (void)sd_drive_set_posctrl(&n->drive, (sd_posctrl_t)n->cfg_boot.posctrl);
     n->cfg = n->cfg_boot;
     n->comm_fault = 0;
+    n->last_loss = 0;
     n->enable_fault = 0;
     n->limit_active = 0;
     n->qs_comm = 0;

@@ -65,7 +65,7 @@ static void dispatch(co_t *co, const sd_can_frame_t *f)
     uint32_t id = f->id & 0x7FFu;
     uint8_t i;
     co->stats.rx_frames++;
-    if (f->dlc > 8u) { co->stats.ignored++; return; }
+    if (f->dlc > 8u || f->id > 0x7FFu) { co->stats.ignored++; return; }   /* not a classic 11-bit frame */
     if (id == 0u) { co_nmt_rx(co, f); return; }
     if (co->nmt == CO_NMT_STOPPED) {       /* only NMT and heartbeats are served */
         if (id >= 0x701u && id <= 0x77Fu) co_hb_rx(co, f);

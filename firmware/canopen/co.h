@@ -27,7 +27,7 @@ typedef enum co_nmt_state {
 } co_nmt_state_t;
 
 /* Sources of communication errors (EMCY manufacturer byte 7, 0x2006:4). */
-enum { CO_SRC_DRIVE = 0, CO_SRC_HEARTBEAT = 1, CO_SRC_SYNC = 2, CO_SRC_PDO_LEN = 3, CO_SRC_OVERRUN = 4 };
+enum { CO_SRC_DRIVE = 0, CO_SRC_HEARTBEAT = 1, CO_SRC_SYNC = 2, CO_SRC_PDO_LEN = 3, CO_SRC_OVERRUN = 4, CO_SRC_NMT = 5 };
 
 /* Domain transfer phases given to co_app_t.domain. */
 enum { CO_DOM_BEGIN = 0, CO_DOM_DATA = 1, CO_DOM_END = 2, CO_DOM_ABORT = 3 };

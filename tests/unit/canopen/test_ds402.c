@@ -143,6 +143,7 @@ static void test_nmt_stop_while_enabled_quick_stops(void)
     is(QSA);
     ticks(400);
     is(SOD);
+    TEST_ASSERT_EQUAL(5, rd(0x2006, 4));             /* last loss: NMT */
 }
 
 int main(void)

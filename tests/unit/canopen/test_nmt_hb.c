@@ -30,6 +30,12 @@ static void test_nmt_commands_and_addressing(void)
     uint8_t d[3] = {0x01, 0, 0};
     send(0x000, 3, d);  TEST_ASSERT_EQUAL(127, sd_node_nmt_state(N));  /* wrong DLC: ignored */
     send(0x000, 1, d);  TEST_ASSERT_EQUAL(127, sd_node_nmt_state(N));
+    uint8_t start[8] = {0x01, 0};
+    send(0x800, 2, start); TEST_ASSERT_EQUAL(127, sd_node_nmt_state(N)); /* not an 11-bit id */
+    send(0x000, 9, start); TEST_ASSERT_EQUAL(127, sd_node_nmt_state(N)); /* DLC > 8 */
+    sd_node_stats_t st;
+    sd_node_get_stats(N, &st);
+    TEST_ASSERT_EQUAL(5, st.ignored);                    /* unknown cs, 2 bad DLCs, 0x800, DLC 9 */
 }
 
 static void test_reset_communication_and_node(void)
