@@ -5,7 +5,7 @@ Rates (see docs/emulator.md):
   * current loop 20 kHz: ADC/encoder models, sd_drive_tick, inverter, dq motor
     (compiled kernel, emulator/kernel/hil.c);
   * platform rigid-body step, coupled to the six motor shafts: every
-    ``plat_div`` ticks (default 1, i.e. 20 kHz, also in the kernel);
+    ``plat_div`` ticks (default 4, i.e. 5 kHz, also in the kernel);
   * deck motion: evaluated in closed form at 1 kHz and linearly interpolated
     to the platform steps (periods >= 2 s: interpolation error < 1 um);
   * setpoints (compensation master): ``control_hz`` (default 200 Hz, the MRU
@@ -129,7 +129,7 @@ class DirectSetpoints:
 @dataclass
 class SimConfig:
     current_hz: int = 20000
-    plat_div: int = 2
+    plat_div: int = 4
     control_hz: float = 200.0
     log_hz: float = 1000.0
     deck_hz: float = 1000.0
