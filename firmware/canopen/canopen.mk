@@ -65,9 +65,9 @@ $(CO_FUZZ_SEEDS)/.stamp: tests/fuzz/make_seeds.py
 
 # Fixed seeds, fixed libFuzzer seed, fresh corpus each time: deterministic start.
 define CO_FUZZ_RUN
-	@rm -rf $(CO_FUZZ_CORPUS) && mkdir -p $(CO_FUZZ_CORPUS)
+	@rm -rf $(CO_FUZZ_CORPUS)-$(1) && mkdir -p $(CO_FUZZ_CORPUS)-$(1) && rm -f $(BUILD)/fuzz/canopen/crash-*
 	@cd $(BUILD)/fuzz/canopen && ./fuzz_node -seed=1 -max_total_time=$(1) -max_len=1200 -print_final_stats=1 \
-	  -artifact_prefix=crash- corpus seeds 2>&1 | tee fuzz-$(1).log | grep -E '^(stat::number_of_executed_units|stat::new_units_added|==[0-9]+==ERROR|SUMMARY)' ; \
+	  -artifact_prefix=crash- corpus-$(1) seeds 2>&1 | tee fuzz-$(1).log | grep -E '^(stat::number_of_executed_units|stat::new_units_added|==[0-9]+==ERROR|SUMMARY)' ; \
 	  st=$${PIPESTATUS[0]}; n=$$(ls crash-* 2>/dev/null | wc -l); \
 	  echo "fuzz-canopen: $(1) s, crashes: $$n (log $(BUILD)/fuzz/canopen/fuzz-$(1).log)"; [ $$st = 0 ] && [ $$n = 0 ]
 endef
@@ -87,6 +87,10 @@ size-canopen: $(STAMP_APT)
 	@cd $(BUILD)/target/canopen-size && echo "CANopen stack (CO_SRCS):" && \
 	  arm-none-eabi-size -t $(foreach s,$(CO_SRCS),$(notdir $(s:.c=.o))) | tail -n +1 && \
 	  echo "node glue (APP_SRCS):" && arm-none-eabi-size -t $(foreach s,$(APP_SRCS),$(notdir $(s:.c=.o)))
+	@printf '#include "node.h"\nchar co_ram_bytes[sizeof(co_t)];\nchar node_ram_bytes[sizeof(sd_node_t)];\n' > $(BUILD)/target/canopen-size/ramsize.c
+	@arm-none-eabi-gcc $(CO_ARM_FLAGS) -fcommon $(CO_INC) -c $(BUILD)/target/canopen-size/ramsize.c -o $(BUILD)/target/canopen-size/ramsize.o
+	@arm-none-eabi-nm -S $(BUILD)/target/canopen-size/ramsize.o | while read a sz t name; do \
+	  echo "RAM on Cortex-M4: sizeof $$name = $$((16#$$sz)) bytes"; done
 
 GEN_TARGETS       += gen-canopen
 CHECK_GEN_TARGETS += check-gen-canopen

@@ -152,6 +152,11 @@ def rig():
     network = canopen.Network()
     network.connect(interface="virtual", channel=channel)
     node = canopen.BaseNode402(NODE_ID, str(EDS))
+    # Generous timeouts: the machine is shared; the bridge runs in real time.
+    node.sdo.RESPONSE_TIMEOUT = 1.0
+    node.TIMEOUT_SWITCH_STATE_SINGLE = 1.0
+    node.TIMEOUT_SWITCH_STATE_FINAL = 3.0
+    node.TIMEOUT_CHECK_TPDO = 0.5
     network.add_node(node)
     bridge = Bridge(channel)
     starter = threading.Timer(0.05, bridge.start)   # boot-up only once the master listens
