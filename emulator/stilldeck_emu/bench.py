@@ -7,6 +7,8 @@ realtime_factor = simulated seconds / wall seconds of the whole run loop (the
 lowest over the scenarios run); per scenario also kernel_realtime_factor (the
 compiled 20 kHz kernel, hil_run, alone) and the shares of the wall time spent
 in the kernel and in the setpoint path (sensor, DeckEstimator, IK, drive calls).
+cpu_realtime_factor uses the process's CPU time instead of the wall clock (the
+machine is shared: under load the wall figure drops, the CPU figure much less).
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ def main(argv=None):
         res = sim.run(args.duration, progress=False)
         per[name] = {
             "realtime_factor": round(res.duration_s / res.wall_s, 2),
+            "cpu_realtime_factor": round(res.duration_s / sim.cpu_s, 2),
             "kernel_realtime_factor": round(res.duration_s / sim.kernel_wall_s, 2),
             "wall_s": round(res.wall_s, 3),
             "kernel_share": round(sim.kernel_wall_s / res.wall_s, 3),
@@ -47,6 +50,7 @@ def main(argv=None):
         "current_loop_hz": sim.cfg.current_hz, "platform_hz": sim.cfg.current_hz / sim.cfg.plat_div,
         "control_hz": sim.cfg.control_hz, "duration_s": res.duration_s,
         "realtime_factor": min(v["realtime_factor"] for v in per.values()),
+        "cpu_realtime_factor": min(v["cpu_realtime_factor"] for v in per.values()),
         "by_scenario": per, "cpu_count": os.cpu_count(), "loadavg_1m": round(os.getloadavg()[0], 2),
     }))
     return 0

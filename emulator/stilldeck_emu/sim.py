@@ -393,6 +393,7 @@ class Simulation:
             bar = tqdm(total=round(duration_s, 3), unit="s", file=sys.stderr, leave=False,
                        desc="%s/%s" % (self.scenario.name, self.controller))
         wall0 = time.perf_counter()
+        cpu0 = time.process_time()
         kernel_s = 0.0
         setpoint_s = 0.0
         q16 = 1.0 / 65536.0
@@ -418,6 +419,7 @@ class Simulation:
             if bar is not None and k % 20 == 19:
                 bar.update(round(20 * chunk_s, 6))
         wall = time.perf_counter() - wall0
+        self.cpu_s = time.process_time() - cpu0
         self.kernel_wall_s = kernel_s
         self.setpoint_wall_s = setpoint_s
         if bar is not None:

@@ -131,3 +131,37 @@ def test_extension_points(libs):
     assert len(chunks) == 200 and chunks[-1] == pytest.approx(1.0)
     m = res.metrics()
     assert m["rmse"]["heave_mm"] == pytest.approx(m["uncompensated_rmse"]["heave_mm"], rel=0.05)
+
+
+def test_unpowered_platform_settles_on_the_end_stops(libs):
+    """Drives never enabled: no torque, the top sinks under gravity (slowed by the
+    reflected motor inertia) and comes to rest on the 326 mm end stops."""
+    from stilldeck_emu.sim import Simulation
+
+    class Off:
+        def start(self, sim):
+            pass
+
+        def step(self, sim, t):
+            pass
+
+    class Still(LocalSine):
+        def deck_motion(self, t):
+            d = super().deck_motion(t)
+            for k in vars(d):
+                setattr(d, k, getattr(d, k) * 0.0)
+            return d
+
+    res = Simulation(Still(), "pid", setpoint_source=Off()).run(10.0, progress=False)
+    # terminal sinking speed near neutral: shaft torque k f balances B omega -> l_dot = k^2 f / B
+    from stilldeck_emu import stewart
+    dyn = stewart.PlatformDynamics()
+    _, _, jac, _, _ = dyn.legs(stewart.BaseState())
+    f0 = np.linalg.solve(jac.T, [0, 0, dyn.p.mass_total * 9.81, 0, 0, 0])[0]
+    i = np.searchsorted(res.t, [0.5, 1.0])
+    v = np.diff(res.legs_mm[i, 0])[0] / 0.5 / 1e3
+    assert -v == pytest.approx(dyn.k ** 2 * f0 / 0.0076, rel=0.05)
+    legs = res.legs_mm[-1]
+    assert np.all(legs < 326.0) and np.all(legs > 325.8), legs        # on the stops, small penetration
+    assert np.ptp(res.legs_mm[-200:], axis=0).max() < 0.01            # at rest
+    assert res.top[-1, 0] < -60.0                                      # the top sank
