@@ -133,20 +133,21 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
             for (int l = 0; l < SD_BP_NOUT; l++) acc += (int64_t)d3[l] * b->w3_q24[l][i];
             int32_t fprime = FM_Q24_ONE - fm_mul_q24(b->o2_q24[i], b->o2_q24[i]);
             int32_t d2 = fm_mul_q24(fm_rshift_round64(acc, 24), fprime);
+            int32_t ed2 = fm_mul_q24(b->eta_q24, d2);                    /* eta delta2, once per neuron */
             for (int j = 0; j < SD_BP_NIN; j++) {
-                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw2_q24[i][j]),
-                                        fm_mul_q24(b->eta_q24, fm_mul_q24(d2, o1[j])));
+                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw2_q24[i][j]), fm_mul_q24(ed2, o1[j]));
                 b->dw2_q24[i][j] = dw;
                 b->w2_q24[i][j] = fm_clamp32(fm_add_sat(b->w2_q24[i][j], dw), -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
             }
         }
-        for (int l = 0; l < SD_BP_NOUT; l++)
+        for (int l = 0; l < SD_BP_NOUT; l++) {
+            int32_t ed3 = fm_mul_q24(b->eta_q24, d3[l]);
             for (int i = 0; i < SD_BP_NHID; i++) {
-                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw3_q24[l][i]),
-                                        fm_mul_q24(b->eta_q24, fm_mul_q24(d3[l], b->o2_q24[i])));
+                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw3_q24[l][i]), fm_mul_q24(ed3, b->o2_q24[i]));
                 b->dw3_q24[l][i] = dw;
                 b->w3_q24[l][i] = fm_clamp32(fm_add_sat(b->w3_q24[l][i], dw), -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
             }
+        }
     }
 
     b->e1_q16 = e;

@@ -283,6 +283,12 @@ sd_err_t sd_drive_enable(sd_drive_t *d, bool on)
 void sd_drive_quick_stop(sd_drive_t *d, uint32_t decel_um_s2)
 {
     if (d == 0 || !d->initialised) return;
+    if (d->mode == SD_MODE_VELOCITY && !d->traj.qs_active) {
+        /* the position loop takes over from a reference at the actual position:
+         * start it without stale history (no derivative kick) */
+        sd_pid_reset(&d->pid);
+        sd_bppid_restart(&d->bp, 0);
+    }
     sd_traj_quick_stop(&d->traj, decel_um_s2, d->mode == SD_MODE_VELOCITY);
 }
 

@@ -42,8 +42,11 @@ int32_t fm_g_q16(int32_t x_q16)
 uint32_t fm_isqrt64(uint64_t x)
 {
     uint64_t res = 0;
-    uint64_t bit = (uint64_t)1 << 62;
-    while (bit > x) bit >>= 2;
+    if (x == 0) return 0;
+    /* start at the highest power of 4 <= x (saves the empty iterations) */
+    uint32_t hi = (uint32_t)(x >> 32);
+    unsigned lz = hi ? fm_clz32(hi) : 32 + fm_clz32((uint32_t)x);
+    uint64_t bit = (uint64_t)1 << ((63 - lz) & ~1u);
     while (bit != 0) {
         if (x >= res + bit) {
             x -= res + bit;

@@ -29,18 +29,28 @@ void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
     *beta = fm_rshift_round64(((int64_t)ia + 2 * (int64_t)ib) * INV_SQRT3_Q16, 16);
 }
 
-void sd_park(int32_t alpha, int32_t beta, uint16_t theta, int32_t *d, int32_t *q)
+/* Park and inverse Park on a precomputed sin/cos pair (Q15): the FOC step
+ * evaluates the trigonometry once per tick. */
+static void park_sc(int64_t alpha, int64_t beta, int64_t s, int64_t c, int32_t *d, int32_t *q)
 {
-    int64_t s = fm_sin_q15(theta), c = fm_cos_q15(theta);
     *d = fm_rshift_round64(alpha * c + beta * s, 15);
     *q = fm_rshift_round64(beta * c - alpha * s, 15);
 }
 
-void sd_inv_park(int32_t d, int32_t q, uint16_t theta, int32_t *alpha, int32_t *beta)
+static void inv_park_sc(int64_t d, int64_t q, int64_t s, int64_t c, int32_t *alpha, int32_t *beta)
 {
-    int64_t s = fm_sin_q15(theta), c = fm_cos_q15(theta);
     *alpha = fm_rshift_round64(d * c - q * s, 15);
     *beta = fm_rshift_round64(d * s + q * c, 15);
+}
+
+void sd_park(int32_t alpha, int32_t beta, uint16_t theta, int32_t *d, int32_t *q)
+{
+    park_sc(alpha, beta, fm_sin_q15(theta), fm_cos_q15(theta), d, q);
+}
+
+void sd_inv_park(int32_t d, int32_t q, uint16_t theta, int32_t *alpha, int32_t *beta)
+{
+    inv_park_sc(d, q, fm_sin_q15(theta), fm_cos_q15(theta), alpha, beta);
 }
 
 void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
@@ -71,8 +81,9 @@ void sd_foc_step(sd_foc_t *f, int32_t ia_ma, int32_t ib_ma, uint16_t theta_e,
                  int32_t vbus_mv, uint32_t inv_vbus_q40,
                  int32_t id_ref_ma, int32_t iq_ref_ma)
 {
+    int64_t s = fm_sin_q15(theta_e), c = fm_cos_q15(theta_e);
     sd_clarke(ia_ma, ib_ma, &f->ialpha_ma, &f->ibeta_ma);
-    sd_park(f->ialpha_ma, f->ibeta_ma, theta_e, &f->id_ma, &f->iq_ma);
+    park_sc(f->ialpha_ma, f->ibeta_ma, s, c, &f->id_ma, &f->iq_ma);
 
     int32_t vmax = vbus_mv > 0 ? fm_mul_q16(vbus_mv, SD_FOC_VMAX_PER_VBUS_Q16) : 0;
     f->vd_mv = sd_pi_step(&f->pi_d, fm_sub_sat(id_ref_ma, f->id_ma), -vmax, vmax);
@@ -80,6 +91,6 @@ void sd_foc_step(sd_foc_t *f, int32_t ia_ma, int32_t ib_ma, uint16_t theta_e,
     sd_circle_limits(f->vd_mv, vmax, &vq_max);
     f->vq_mv = sd_pi_step(&f->pi_q, fm_sub_sat(iq_ref_ma, f->iq_ma), -vq_max, vq_max);
 
-    sd_inv_park(f->vd_mv, f->vq_mv, theta_e, &f->valpha_mv, &f->vbeta_mv);
+    inv_park_sc(f->vd_mv, f->vq_mv, s, c, &f->valpha_mv, &f->vbeta_mv);
     sd_svpwm(f->valpha_mv, f->vbeta_mv, inv_vbus_q40, f->duty_q15);
 }
