@@ -23,7 +23,7 @@ bool co_rx(co_t *co, const sd_can_frame_t *f)
         return false;
     }
     q->f[q->head % CO_RXQ_LEN] = *f;
-    q->head++;
+    q->head = (uint16_t)(q->head + 1u);
     return true;
 }
 
@@ -86,7 +86,7 @@ void co_process(co_t *co, uint32_t dt_us)
     uint8_t budget = CO_RXQ_LEN;   /* bounded work per call, whatever arrives meanwhile */
     while (q->head != q->tail && budget--) {
         sd_can_frame_t f = q->f[q->tail % CO_RXQ_LEN];
-        q->tail++;
+        q->tail = (uint16_t)(q->tail + 1u);
         dispatch(co, &f);
     }
     co_sdo_process(co, dt_us);

@@ -60,9 +60,12 @@ typedef struct co_ring {
     uint16_t head, tail;         /* head - tail = fill, indices wrap modulo 2^16 */
 } co_ring_t;
 
+/* Single producer (co_rx, may be an ISR) / single consumer (co_process):
+ * the producer writes only head, the consumer only tail; volatile keeps the
+ * compiler from moving the index store before the frame copy. */
 typedef struct co_rxring {
     sd_can_frame_t f[CO_RXQ_LEN];
-    uint16_t head, tail;
+    volatile uint16_t head, tail;
 } co_rxring_t;
 
 typedef struct co_sdo {

@@ -4,8 +4,9 @@
  *       bits 2-7 = parameter (dt or tick count)
  *   [1..2] COB-ID (11 bits, little endian; bit 15 = RTR)  [3] DLC (0..15, >8 clipped by the node)
  *   [4..11] data
- * Checks beyond the sanitizers: the node never emits an invalid frame, the
- * transmit ring drains, the NMT state and statusword are always legal. */
+ * Checks beyond the sanitizers: the node never emits an invalid frame (DLC,
+ * id, RTR; SDO responses 8 bytes, heartbeats 1), the NMT state and the
+ * statusword's state bits are always legal; every call returns (no lock-up). */
 #include <stdint.h>
 #include <stddef.h>
 #include <string.h>
@@ -13,6 +14,14 @@
 #include "node.h"
 
 static int legal_nmt(uint8_t s) { return s == 4 || s == 5 || s == 127; }
+
+/* Statusword bits 0-3, 5, 6 must encode one CiA 402 state. */
+static int legal_sw(uint16_t sw)
+{
+    uint16_t a = sw & 0x4Fu, b = sw & 0x6Fu;
+    return a == 0x00u || a == 0x40u || b == 0x21u || b == 0x23u || b == 0x27u || b == 0x07u
+        || a == 0x0Fu || a == 0x08u;
+}
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
@@ -51,8 +60,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         while (sd_node_tx_pop(&node, &f)) {
             if (f.dlc > 8u || f.id > 0x7FFu || f.rtr) abort();
+            if (f.id == 0x580u + id && f.dlc != 8u) abort();       /* SDO responses are 8 bytes */
+            if (f.id == 0x700u + id && f.dlc != 1u) abort();       /* heartbeat / boot-up */
         }
         if (!legal_nmt(sd_node_nmt_state(&node))) abort();
+        if (!legal_sw(sd_node_statusword(&node))) abort();
     }
     return 0;
 }
