@@ -132,6 +132,36 @@ static int solve6(double a[36], double b[6], double x[6])
     return 0;
 }
 
+/* Solve A x = b for symmetric positive definite A by Cholesky (A and b kept
+ * intact on failure). Returns -1 if A is not positive definite. */
+static int chol6(const double a[36], const double b[6], double x[6])
+{
+    double l[36], y[6];
+    for (int i = 0; i < 6; i++) {
+        for (int j = 0; j <= i; j++) {
+            double acc = a[i * 6 + j];
+            for (int m = 0; m < j; m++) acc -= l[i * 6 + m] * l[j * 6 + m];
+            if (i == j) {
+                if (!(acc > 0.0)) return -1;
+                l[i * 6 + i] = sqrt(acc);
+            } else {
+                l[i * 6 + j] = acc / l[j * 6 + j];
+            }
+        }
+    }
+    for (int i = 0; i < 6; i++) {
+        double acc = b[i];
+        for (int m = 0; m < i; m++) acc -= l[i * 6 + m] * y[m];
+        y[i] = acc / l[i * 6 + i];
+    }
+    for (int i = 5; i >= 0; i--) {
+        double acc = y[i];
+        for (int m = i + 1; m < 6; m++) acc -= l[m * 6 + i] * x[m];
+        x[i] = acc / l[i * 6 + i];
+    }
+    return 0;
+}
+
 /* ---- base (deck) kinematics, yaw = 0 ---- */
 typedef struct base_kin {
     double p[3], r[9], v[3], w[3], a[3], al[3];
@@ -232,20 +262,21 @@ static void platform_step(const hil_params_t *p, hil_state_t *s, const double b9
     h[0] = 0.0; h[1] = 0.0; h[2] = p->mass_kg * p->gravity_mps2;
     h[3] = gyro[0]; h[4] = gyro[1]; h[5] = gyro[2];
     for (int i = 0; i < 6; i++) f[i] = tau[i] / k - mr * g.c[i];
+    /* lhs = M + mr J^T J (symmetric positive definite): upper triangle, mirrored */
     for (int r = 0; r < 6; r++) {
         double acc = 0.0;
         for (int i = 0; i < 6; i++) acc += g.jac[i * 6 + r] * f[i];
         rhs[r] = acc - h[r];
-        for (int c = 0; c < 6; c++) {
+        for (int c = r; c < 6; c++) {
             double jj = 0.0;
             for (int i = 0; i < 6; i++) jj += g.jac[i * 6 + r] * g.jac[i * 6 + c];
             double m = 0.0;
             if (r < 3 && c < 3) m = (r == c) ? p->mass_kg : 0.0;
             else if (r >= 3 && c >= 3) m = iw[(r - 3) * 3 + (c - 3)];
-            a[r * 6 + c] = m + mr * jj;
+            a[r * 6 + c] = a[c * 6 + r] = m + mr * jj;
         }
     }
-    if (solve6(a, rhs, acc6) != 0) return;
+    if (chol6(a, rhs, acc6) != 0 && solve6(a, rhs, acc6) != 0) return;
     for (int i = 0; i < 6; i++) {
         double ldd = g.c[i];
         for (int c = 0; c < 6; c++) ldd += g.jac[i * 6 + c] * acc6[c];
