@@ -59,3 +59,14 @@ bench-core: $(CORE_BENCH_BIN) $(STAMP_VENV)
 	$(PY) tools/bench/bench_core.py $(CORE_BENCH_BIN)
 
 BENCH_TARGETS += bench-core
+
+# ---- generated tables (fixmath_tab.c from fixmath_tab.py) --------------------
+.PHONY: gen-core check-gen-core
+gen-core:
+	python3 $(CORE_DIR)/fixmath_tab.py
+check-gen-core:
+	@python3 $(CORE_DIR)/fixmath_tab.py --stdout | diff -q - $(CORE_DIR)/fixmath_tab.c >/dev/null || \
+	  { echo "check-gen-core: $(CORE_DIR)/fixmath_tab.c differs from fixmath_tab.py output (run make gen)"; exit 1; }
+	@echo "check-gen-core: fixmath tables up to date"
+GEN_TARGETS += gen-core
+CHECK_GEN_TARGETS += check-gen-core
