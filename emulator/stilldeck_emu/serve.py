@@ -32,7 +32,7 @@ import numpy as np
 
 from . import mru as mrumod
 from . import stewart
-from .canbus import CanBus, Pacer
+from .canbus import CanBus, Pacer, realtime_priority
 from .gateway import Gateway
 from .via_can import FirmwareNodes
 
@@ -49,7 +49,7 @@ class _Stop:
 
 def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenario="regular", seed=0,
           bitrate=1_000_000, port=None, duration_s=None, status_s=1.0, chunk_s=CHUNK_S, sensor="ideal",
-          quiet=False, stop=None, ready=None) -> dict:
+          quiet=False, stop=None, ready=None, rt_priority=True) -> dict:
     from .scenarios import make_scenario
     from .sim import SimConfig, Simulation
     from . import fw as fwmod
@@ -111,6 +111,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
 
     braked = True          # holding brakes on until every power stage is on
     brake_events = 0
+    sched = realtime_priority() if rt_priority else "normal"
     stop = stop or _Stop()
     old = {}
     if isinstance(stop, _Stop):
@@ -133,7 +134,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
         ready()
     if not quiet:
         print(f"serve: {len(nodes)} drive node(s) {','.join(map(str, nodes))} + MRU 0x30 on "
-              f"{interface}:{gw.channel}, scenario {scenario}, {bitrate} bit/s; Ctrl-C stops",
+              f"{interface}:{gw.channel}, scenario {scenario}, {bitrate} bit/s, scheduling {sched}; Ctrl-C stops",
               file=sys.stderr, flush=True)
     try:
         while not stop.flag and (duration_s is None or t < duration_s - 1e-9):
@@ -208,7 +209,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
     cpu = time.process_time() - cpu0
     bs = bus.stats()
     return {
-        "sim_s": round(t, 3), "wall_s": round(wall, 3),
+        "sim_s": round(t, 3), "wall_s": round(wall, 3), "scheduling": sched,
         "realtime_ratio": round(t / wall, 4) if wall > 0 else None,
         "cpu_per_sim_s": round(cpu / t, 4) if t > 0 else None,
         "chunk_compute_mean_ms": round(1e3 * chunk_sum / max(k, 1), 4),

@@ -17,7 +17,7 @@ import sys
 import time
 
 from . import cia402, od as odmod
-from .busio import INTERFACES, load_config, open_bus
+from .busio import DEFAULT_CHANNELS, INTERFACES, load_config, open_bus
 from .errors import BadArgument, NodeFault, NoNode, SdoAbort, StillDeckError
 
 FAULT_BITS = {1: "over-current", 2: "over-speed", 4: "stroke limit", 8: "following error",
@@ -102,7 +102,7 @@ class Connection:
 
     @property
     def where(self):
-        return f"{self.interface}:{self.channel or '(default)'}"
+        return f"{self.interface}:{self.channel or DEFAULT_CHANNELS[self.interface]}"
 
     def bus(self):
         if self._bus is None:
@@ -128,7 +128,7 @@ class Connection:
             node = canopen.RemoteNode(n, od)
             self.network().add_node(node)
             node.sdo.RESPONSE_TIMEOUT = self.timeout
-            node.sdo.MAX_RETRIES = 0
+            node.sdo.MAX_RETRIES = 1      # one attempt (python-canopen counts attempts)
             self._nodes[n] = node
         return self._nodes[n]
 
@@ -329,6 +329,8 @@ def cmd_move(args, conn):
     mode = conn.read_int(n, 0x6061, 0, "<b")
     if mode != 8:
         raise StillDeckError(f"node {n} is in mode {mode}, not 8 (csp): run `stilldeck mode {n} csp` first")
+    conn.send(0x000, bytes([0x01, n]))          # NMT start: PDOs need OPERATIONAL
+    time.sleep(0.02)
     start = conn.read_int(n, 0x6064, 0, "<i")
     dist = target_um - start
     t_move = max(0.2, abs(dist) / (args.speed * 1000) * 1.5)
@@ -685,13 +687,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="use this emulator scenario's deck estimator (Kalman) instead of the default predictor")
     s.add_argument("--sync-watchdog", action="store_true",
                    help="set 0x1006 so the drives quick-stop on SYNC loss (1.5 cycles; needs a real-time host)")
-    s.add_argument("--mru-timeout-ms", type=positive(), default=200.0, help="MRU silence that stops (default 200)")
+    s.add_argument("--mru-timeout-ms", type=positive(), default=500.0, help="MRU silence that stops (default 500)")
     s.add_argument("--max-s", type=positive(), default=None, help="hard limit on the whole run")
     s.set_defaults(func=cmd_compensate)
     return p
 
 
 def main(argv=None):
+    import logging
+    # python-canopen and python-can log timeouts as warnings; the errors we raise say it better
+    for name in ("canopen", "can"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     parser = build_parser()
     args = parser.parse_args(argv)
     for name in ("interface", "channel", "bitrate", "port", "config", "eds", "timeout"):

@@ -152,8 +152,9 @@ class _Wait:
 class CompensationMaster:
     def __init__(self, send, *, nodes=(1, 2, 3, 4, 5, 6), cycle_s=0.004, lead_s=None, ramp_s=1.0,
                  settle_s=0.5, duration_s=None, predictor=None, mru_latency_s=130e-6, heartbeat_ms=100,
-                 master_heartbeat_ms=100, consumer_timeout_ms=500, sync_watchdog=False, tpdo2_every=4,
+                 master_heartbeat_ms=100, consumer_timeout_ms=1000, sync_watchdog=False, tpdo2_every=4,
                  sdo_timeout_s=0.5, mru_timeout_s=0.1, mru_rate_hz=200.0, neutral_tolerance_um=1000,
+                 heartbeat_timeout_s=1.0, tpdo_timeout_s=0.5, state_timeout_s=2.0,
                  sync_phase_s=None, log=None):
         if not 0.0005 <= cycle_s <= 0.1:
             raise ValueError(f"cycle {cycle_s * 1e3:g} ms outside 0.5..100 ms")
@@ -165,6 +166,8 @@ class CompensationMaster:
         self.predictor = predictor if predictor is not None else DeckPredictor()
         self.mru_latency_s = mru_latency_s
         self.mru_period_s = 1.0 / mru_rate_hz
+        self.heartbeat_timeout_s, self.tpdo_timeout_s = heartbeat_timeout_s, tpdo_timeout_s
+        self.state_timeout_s = state_timeout_s
         self.sync_phase_s = sync_phase_s   # SYNC at phase + k * cycle (None: from NMT start)
         self.heartbeat_ms, self.master_heartbeat_ms = heartbeat_ms, master_heartbeat_ms
         self.consumer_timeout_ms, self.sync_watchdog = consumer_timeout_ms, sync_watchdog
@@ -318,12 +321,12 @@ class CompensationMaster:
     def _supervise(self, t):
         if self.state not in ("ramp-in", "run", "ramp-out", "settle"):
             return
-        hb_to = 3 * self.heartbeat_ms * 1e-3
+        hb_to = max(3 * self.heartbeat_ms * 1e-3, self.heartbeat_timeout_s)
         for n, st in self.nodes.items():
             if self.heartbeat_ms and st.t_heartbeat is not None and t - st.t_heartbeat > hb_to:
                 self._fail("supervision", f"node {n} heartbeat lost ({(t - st.t_heartbeat) * 1e3:.0f} ms silent)", n)
                 return
-            if st.t_tpdo is not None and t - st.t_tpdo > max(10 * self.cycle_s, 0.1):
+            if st.t_tpdo is not None and t - st.t_tpdo > max(10 * self.cycle_s, self.tpdo_timeout_s):
                 self._fail("supervision", f"node {n} sends no TPDO1 ({(t - st.t_tpdo) * 1e3:.0f} ms)", n)
                 return
         if self.state in ("ramp-in", "run") and (self._mru_t is None or t - self._mru_t > self.mru_timeout_s):
@@ -388,7 +391,7 @@ class CompensationMaster:
             k = math.ceil((self.now - self.sync_phase_s) / self.cycle_s - 1e-9)
             self._next_sync = self.sync_phase_s + k * self.cycle_s
         self.state = "enable"
-        yield _Wait(lambda: all(st.t_tpdo is not None for st in self.nodes.values()), 0.5,
+        yield _Wait(lambda: all(st.t_tpdo is not None for st in self.nodes.values()), self.state_timeout_s,
                     "no TPDO1 (statusword, position) after NMT start from node(s) " + ",".join(
                         str(n) for n in self.nodes))
         # CiA 402 to Operation Enabled, all drives together
@@ -415,7 +418,7 @@ class CompensationMaster:
                         cw = cia402.CW_FAULT_RESET
                     self.send(0x200 + n, struct.pack("<H", cw))
                     expect[n] = s
-            yield _Wait(lambda: all(self.nodes[n].state != s for n, s in expect.items()), 0.5,
+            yield _Wait(lambda: all(self.nodes[n].state != s for n, s in expect.items()), self.state_timeout_s,
                         "drives do not follow the controlword: " + ", ".join(
                             f"node {n} stays {s}" for n, s in expect.items()), kind="fault")
         else:
@@ -441,7 +444,7 @@ class CompensationMaster:
             self.log(f"warning: a leg is {worst} um from neutral after settling")
         for n in self.nodes:
             self.send(0x200 + n, struct.pack("<H", cia402.CW_SHUTDOWN))
-        yield _Wait(lambda: all(st.state == "READY TO SWITCH ON" for st in self.nodes.values()), 0.5,
+        yield _Wait(lambda: all(st.state == "READY TO SWITCH ON" for st in self.nodes.values()), self.state_timeout_s,
                     "drives did not switch off", kind="fault")
         self._sync_on = False
         self.log("stopped at neutral, drives switched off")

@@ -11,8 +11,25 @@ import time
 import can
 
 
+def realtime_priority(prio: int = 10) -> str:
+    """SCHED_RR if allowed (root / CAP_SYS_NICE), else nice -10, else nothing."""
+    import os
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(prio))
+        return f"SCHED_RR {prio}"
+    except (AttributeError, PermissionError, OSError):
+        pass
+    try:
+        os.nice(-10)
+        return "nice -10"
+    except (AttributeError, PermissionError, OSError):
+        return "normal"
+
+
 def run_master(master, bus: can.BusABC, *, max_s: float | None = None, stop_after_s: float | None = None,
-               clock=time.monotonic) -> dict:
+               clock=time.monotonic, rt_priority: bool = True) -> dict:
+    sched = realtime_priority() if rt_priority else "normal"
+    master.log(f"scheduling: {sched}")
     t0 = clock()
     lags = []
 
@@ -60,7 +77,9 @@ def run_master(master, bus: can.BusABC, *, max_s: float | None = None, stop_afte
             signal.signal(signal.SIGINT, old)
             signal.signal(signal.SIGTERM, old_term)
     out = master.stats()
-    out["wall_s"] = clock() - t0
+    out["wall_s"] = round(clock() - t0, 3)
+    out["scheduling"] = sched
+    out["poll_lag_max_ms"] = round(1e3 * max(lags), 3) if lags else None
     return out
 
 
