@@ -135,7 +135,7 @@ def cmd_run(args):
     d = res.to_json()
     if args.out:
         from . import report
-        report.write_run(res, Path(args.out), _make_scenario(args))
+        report.write_run(res, Path(args.out))
     _print_run(d, args.json)
     return 0
 

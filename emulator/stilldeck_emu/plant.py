@@ -12,7 +12,7 @@ motor angle -> leg extends.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -69,16 +69,6 @@ class FrictionParams:
         if self.coulomb_nm > 0.0:
             t = t + self.coulomb_nm * np.tanh(omega / self.coulomb_vel_rad_s)
         return t
-
-
-@dataclass
-class SensingParams:
-    vbus_v: float = 310.0                # DC bus (rectified 230 V mains)
-    i_fullscale_a: float = 10.0          # taken from the drive config (i_fullscale_ma)
-    vbus_fullscale_v: float = 400.0      # from the drive config (vbus_fullscale_mv)
-    encoder_cpr: int = 4096              # from the drive config (encoder_cpr)
-    adc_offset_counts: np.ndarray = field(default_factory=lambda: np.zeros((6, 2)))
-    adc_noise_counts: float = 0.0        # std of Gaussian noise per current sample
 
 
 # ---- sensing -------------------------------------------------------------

@@ -10,7 +10,6 @@ reference models in plant.py and stewart.PlatformDynamics:
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

@@ -7,7 +7,6 @@ section 4 (RMSE of the top platform's residual motion), as cleaned up in
 from __future__ import annotations
 
 import csv
-import datetime as _dt
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +33,7 @@ def ratio(pid, bp):
 
 # ---- one run -----------------------------------------------------------------
 
-def write_run(res, out: Path, scenario=None):
+def write_run(res, out: Path):
     """timeseries.csv (control rate) and PNG plots into out/."""
     out.mkdir(parents=True, exist_ok=True)
     # CSV at the control rate: pick the 1 kHz log rows nearest the control instants

@@ -274,6 +274,7 @@ class Simulation:
         ffi, lib = self.fw
         self.posctrl = lib.SD_POSCTRL_BPPID if controller == "bppid" else lib.SD_POSCTRL_PID
         self._keep = []
+        self._ran = False
         self.on_chunk = on_chunk
         self.setpoint_source = setpoint_source or DirectSetpoints(
             control_hz=self.cfg.control_hz, ramp_s=self.cfg.ramp_s, seed=self.seed,
@@ -347,11 +348,13 @@ class Simulation:
 
     # -- run -------------------------------------------------------------------
     def run(self, duration_s, progress=None):
+        if self._ran:
+            raise RuntimeError("a Simulation runs once (its drives keep their state); make a new one")
         if not (duration_s > 0 and math.isfinite(duration_s)):
             raise ValueError("duration must be a positive number of seconds, got %r" % (duration_s,))
+        self._ran = True
         hffi, hlib = self.hil
         c = self.cfg
-        tick = 1.0 / c.current_hz
         chunk_s = c.chunk_s or 1.0 / c.control_hz
         nchunk = int(round(chunk_s * c.current_hz))
         log_div = int(round(c.current_hz / c.log_hz))
