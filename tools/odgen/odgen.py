@@ -251,8 +251,9 @@ def gen_eds(objs):
         out.append("")
 
     def entry_lines(e, name):
+        # Description is not CiA 306 but python-canopen reads it (var.description).
         lines = [f"ParameterName={name}", "ObjectType=0x7", f"DataType=0x{e.eds_type:04X}",
-                 f"AccessType={e.access}"]
+                 f"AccessType={e.access}", f"Description={e.desc}"]
         d = eds_default(e)
         if d is not None:
             lines.append(f"DefaultValue={d}")
@@ -274,7 +275,7 @@ def gen_eds(objs):
         if o.kind != "VAR":
             for e in o.entries:
                 out.append(f"[{o.index:04X}sub{e.sub:X}]")
-                out += entry_lines(e, e.desc if len(e.desc) < 60 else e.name)
+                out += entry_lines(e, e.name)   # short names: "Position PID gains.kp_q16"
                 out.append("")
     return "\r\n".join(out)
 
