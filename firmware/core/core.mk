@@ -12,9 +12,17 @@ CORE_TEST_BINS  := $(patsubst $(CORE_TEST_DIR)/%.c,$(BUILD)/test/core/%,$(CORE_T
 CORE_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 -I$(CORE_DIR) -I$(UNITY_DIR) -I$(CORE_TEST_DIR) \
                    -I$(CORE_TEST_DIR)/unity_shim/include
 
-$(BUILD)/test/core/%: $(CORE_TEST_DIR)/%.c $(CORE_SRCS) $(CORE_HDRS) $(wildcard $(CORE_TEST_DIR)/*.h) $(UNITY_DIR)/unity.c
+# core and Unity compiled once (same flags), linked into every test binary
+CORE_TEST_OBJS := $(patsubst $(CORE_DIR)/%.c,$(BUILD)/test/core/obj/%.o,$(CORE_SRCS)) $(BUILD)/test/core/obj/unity.o
+$(BUILD)/test/core/obj/%.o: $(CORE_DIR)/%.c $(CORE_HDRS)
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(CORE_TEST_CFLAGS) -o $@ $< $(CORE_SRCS) $(UNITY_DIR)/unity.c -lm
+	$(HOST_CC) $(CORE_TEST_CFLAGS) -c -o $@ $<
+$(BUILD)/test/core/obj/unity.o: $(UNITY_DIR)/unity.c
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CORE_TEST_CFLAGS) -c -o $@ $<
+$(BUILD)/test/core/test_%: $(CORE_TEST_DIR)/test_%.c $(CORE_TEST_OBJS) $(CORE_HDRS) $(wildcard $(CORE_TEST_DIR)/*.h)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CORE_TEST_CFLAGS) -o $@ $< $(CORE_TEST_OBJS) -lm
 
 .PHONY: test-unit-core test-core-softfloat
 test-unit-core: $(CORE_TEST_BINS)
