@@ -90,6 +90,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
     nchunk = int(round(chunk_s * cfg.current_hz))
     # the kernel reads the deck from a table sampled from its t_s = 0: for an
     # unbounded run each chunk gets its own 3-row table and t_s restarts at 0
+    with_t0 = len(hffi.typeof(hlib.hil_run).args) == 12      # hil_run(..., deck_t0_s, ...)
     deck = np.zeros((3, 9))
     deck_ptr = hffi.cast("double *", hffi.from_buffer(deck))
     log_div = nchunk                      # one log row per chunk
@@ -158,10 +159,14 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
                 braked = True
                 brake_events += 1
             if not braked:
-                sim.state.t_s = 0.0
-                sim.state.ticks = 0          # the kernel reads the deck at ticks * dt
-                n = hlib.hil_run(sim.params, sim.state, sim.drive_ptrs, nchunk, deck_ptr, 3, chunk_s, log,
-                                 log_div, hffi.NULL, hffi.NULL)
+                if with_t0:                  # the table starts at t (kernel time = ticks * dt)
+                    n = hlib.hil_run(sim.params, sim.state, sim.drive_ptrs, nchunk, deck_ptr, 3, chunk_s,
+                                     sim.state.ticks / cfg.current_hz, log, log_div, hffi.NULL, hffi.NULL)
+                else:                        # older kernel: table from kernel time 0
+                    sim.state.t_s = 0.0
+                    sim.state.ticks = 0
+                    n = hlib.hil_run(sim.params, sim.state, sim.drive_ptrs, nchunk, deck_ptr, 3, chunk_s, log,
+                                     log_div, hffi.NULL, hffi.NULL)
                 if n != 1:
                     raise RuntimeError(f"kernel returned {n}")
             k += 1

@@ -224,6 +224,8 @@ class CompensationMaster:
                 t_nom = self._mru_t + steps * self.mru_period_s
                 if abs(t_nom - t_meas) < 0.5 * self.mru_period_s:
                     t_meas = t_nom
+                # never backwards (a burst after a late frame): at least half a period on
+                t_meas = max(t_meas, self._mru_t + 0.5 * steps * self.mru_period_s)
             self._mru_counter = cnt
             if valid:
                 self._mru_t = t_meas

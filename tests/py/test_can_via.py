@@ -1,0 +1,128 @@
+"""Compensation over CAN: lockstep (stilldeck-emu run --via-can) against the
+direct-call path, the bus budget, supervision by the master, and the real-time
+path (stilldeck-emu serve + stilldeck compensate in two processes over
+udp_multicast)."""
+import json
+import os
+import random
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+PY = sys.executable
+
+
+def _fw_ready():
+    try:
+        from stilldeck_emu import fw, kernel
+        _, lib = fw.load()
+        kernel.load()
+        return hasattr(lib, "sd_node_init")
+    except Exception:
+        return False
+
+
+pytestmark = [pytest.mark.timeout(180),
+              pytest.mark.skipif(not _fw_ready(), reason="firmware host library with the CANopen node not built")]
+
+
+@pytest.fixture(scope="module")
+def regular_runs():
+    from stilldeck_emu import scenarios, via_can
+    from stilldeck_emu.sim import Simulation
+    scen = scenarios.make_scenario("regular")
+    direct = Simulation(scen, "pid").run(3.0, progress=False).to_json()
+    res, summary = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=3.0, progress=False)
+    return direct, res.to_json(), summary
+
+
+def test_over_can_close_to_direct(regular_runs):
+    direct, can_run, _ = regular_runs
+    for k in ("heave_mm", "roll_deg", "pitch_deg"):
+        d, c, u = direct["rmse"][k], can_run["rmse"][k], can_run["uncompensated_rmse"][k]
+        assert c < u / 20, (k, c, u)                 # compensation works through the bus
+        assert abs(c - d) <= 0.25 * d + 0.02 * (1 if k == "heave_mm" else 0.01), (k, c, d)
+
+
+def test_bus_budget_and_latency(regular_runs):
+    _, _, s = regular_runs
+    assert 0.2 < s["bus_load"] <= 0.5 and s["bus_load_max_100ms"] <= 0.5
+    assert s["can"]["error_frames"] == 0 and s["can"]["lost_frames"] == 0
+    assert s["can"]["master"]["overruns"] == 0 and s["can"]["master"]["mru_lost"] == 0
+    # sample -> SYNC that latches the target: one cycle plus the drives' 1 ms chunk, plus the sample age
+    assert 5.0 <= s["latency_ms"] <= 11.0
+    assert s["latency_to_reference_ms"] == pytest.approx(s["latency_ms"] + 5.0)
+    assert 0.05 < s["mru_to_master_ms"] < 1.0
+
+
+def test_cli_run_via_can_json():
+    p = subprocess.run([PY, "-m", "stilldeck_emu.cli", "run", "--scenario", "irregular", "--controller", "bppid",
+                        "--duration", "2", "--via-can", "--json"], capture_output=True, text=True, timeout=150,
+                       cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    for key in ("scenario", "controller", "seed", "duration_s", "wall_s", "realtime_factor", "rmse", "max_abs",
+                "uncompensated_rmse", "bus_load", "latency_ms"):
+        assert key in d
+    assert d["controller"] == "bppid" and d["bus_load"] <= 0.5
+
+
+def test_drive_lost_from_bus_stops_with_a_clear_error():
+    """A drive going bus-off mid-run: the master sees its heartbeat and TPDO stop."""
+    from stilldeck_emu import scenarios, via_can
+    from stilldeck_emu.sim import Simulation, SimConfig
+    scen = scenarios.make_scenario("regular")
+    loop = via_can.CanLoop(scen, chunk_s=0.001)
+    cfg = SimConfig()
+    cfg.chunk_s = 0.001
+
+    class Breaker:
+        def start(self, sim):
+            loop.start(sim)
+
+        def step(self, sim, t):
+            if abs(t - 1.0) < 1e-9:
+                loop.bus.force_bus_off("drive3", auto_recover=False)
+            loop.step(sim, t)
+
+    sim = Simulation(scen, "pid", config=cfg, drive_factory=loop.nodes.drive_factory, setpoint_source=Breaker(),
+                     fw=loop.fw)
+    with pytest.raises(RuntimeError, match="node 3 (sends no TPDO1|heartbeat lost)"):
+        sim.run(2.5, progress=False)
+    # the others were quick-stopped
+    assert loop.master.state == "fault"
+
+
+def test_realtime_serve_and_compensate_hold_the_platform_still():
+    port = 45000 + random.randrange(3000)
+    serve = subprocess.Popen([PY, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port", str(port),
+                              "--duration", "30", "--scenario", "regular"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        time.sleep(1.5)
+        comp = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
+                               "compensate", "--duration", "4", "--ramp-s", "0.5", "--settle-s", "0.3",
+                               "--scenario", "regular", "--max-s", "20"],
+                              capture_output=True, text=True, timeout=40, cwd=ROOT)
+        time.sleep(0.5)
+    finally:
+        serve.terminate()
+        out, err = serve.communicate(timeout=20)
+    assert comp.returncode == 0, comp.stderr
+    stats = json.loads(comp.stdout)
+    assert stats["state"] == "done" and stats["cycles"] > 500
+    summary = json.loads(out)
+    win = [w for w in summary["windows"] if w["enabled_fraction"] == 1.0 and w["rms_heave_mm"] is not None]
+    assert len(win) >= 4, summary["windows"]
+    best = sorted(win, key=lambda w: w["rms_heave_mm"])[:3]     # the windows with full compensation
+    for w in best:
+        assert w["rms_heave_mm"] < w["uncomp_heave_mm"] / 10, w
+        assert w["rms_roll_deg"] < w["uncomp_roll_deg"] / 5, w
+        assert w["rms_pitch_deg"] < w["uncomp_pitch_deg"] / 5, w
+    # the serve loop kept up with the wall clock
+    assert summary["realtime_ratio"] > 0.97
+    print("serve pacing:", summary["pacer"], "cpu per sim s", summary["cpu_per_sim_s"], summary["scheduling"])
+    print("residual windows:", [(w["t_s"], w["rms_heave_mm"], w["rms_roll_deg"]) for w in win])
