@@ -396,7 +396,9 @@ static double end_stop_n(const hil_params_t *p, double l, double ld)
 }
 
 /* ---- the 20 kHz loop ---- */
-/* Deck sample at time t by linear interpolation of the table (clamped). */
+/* Deck sample at time t from the table (clamped): cubic Hermite for the
+ * positions (with the velocities as slopes) and the velocities (with the
+ * accelerations), linear for the accelerations. */
 static void deck_at(const double *deck, uint32_t n, double deck_dt, double t, double out[9])
 {
     double x = t / deck_dt;
@@ -406,12 +408,17 @@ static void deck_at(const double *deck, uint32_t n, double deck_dt, double t, do
     double f = x - (double)i;
     if (f > 1.0) f = 1.0;
     const double *a = &deck[9 * i], *b = &deck[9 * (i + 1)];
-    for (int k = 0; k < 9; k++) out[k] = a[k] + (b[k] - a[k]) * f;
+    double f2 = f * f, f3 = f2 * f;
+    double h00 = 2.0 * f3 - 3.0 * f2 + 1.0, h10 = f3 - 2.0 * f2 + f;
+    double h01 = -2.0 * f3 + 3.0 * f2, h11 = f3 - f2;
+    for (int k = 0; k < 6; k++)
+        out[k] = h00 * a[k] + h10 * deck_dt * a[k + 3] + h01 * b[k] + h11 * deck_dt * b[k + 3];
+    for (int k = 6; k < 9; k++) out[k] = a[k] + (b[k] - a[k]) * f;
 }
 
 int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
                 uint32_t nticks, const double *deck, uint32_t deck_n, double deck_dt_s,
-                hil_log_row_t *log, uint32_t log_div,
+                double deck_t0_s, hil_log_row_t *log, uint32_t log_div,
                 const uint16_t *duty_in, const uint8_t *enable_in)
 {
     if (p == NULL || s == NULL || p->plat_div == 0 || nticks % p->plat_div != 0 || deck == NULL
@@ -495,8 +502,8 @@ int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
                 s->te_acc[i] = 0.0;
             }
             double t_end = (double)s->ticks * dt;
-            deck_at(deck, deck_n, deck_dt_s, t_end - dt * p->plat_div, b_start);
-            deck_at(deck, deck_n, deck_dt_s, t_end, b_end);
+            deck_at(deck, deck_n, deck_dt_s, t_end - dt * p->plat_div - deck_t0_s, b_start);
+            deck_at(deck, deck_n, deck_dt_s, t_end - deck_t0_s, b_end);
             platform_step(p, s, b_start, b_end, tau, dt * p->plat_div);
             s->acc_n = 0;
         }

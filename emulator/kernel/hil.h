@@ -93,14 +93,14 @@ int32_t hil_init_state(const hil_params_t *p, hil_state_t *s, const double base9
 
 /* Run nticks current-loop ticks from s->t_s. drives: six sd_drive_t* (NULL =
  * that leg has no drive: zero duties, PWM off). deck: deck_n rows of 9 doubles
- * sampled every deck_dt_s from t = 0, linearly interpolated to the platform
+ * sampled every deck_dt_s from t = deck_t0_s, linearly interpolated to the platform
  * steps (nticks must be a multiple of plat_div). log: rows written every
  * log_div ticks (NULL or log_div = 0: none). duty_in: if not NULL, 3*6
  * duties (Q15) and 6 enables used instead of the drives (open-loop plant
  * tests). Returns rows written, or -1 on bad arguments. */
 int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
                 uint32_t nticks, const double *deck, uint32_t deck_n, double deck_dt_s,
-                hil_log_row_t *log, uint32_t log_div,
+                double deck_t0_s, hil_log_row_t *log, uint32_t log_div,
                 const uint16_t *duty_in, const uint8_t *enable_in);
 
 /* One platform step on its own (for the tests against the Python reference):

@@ -6,8 +6,8 @@ Rates (see docs/emulator.md):
     (compiled kernel, emulator/kernel/hil.c);
   * platform rigid-body step, coupled to the six motor shafts: every
     ``plat_div`` ticks (default 4, i.e. 5 kHz, also in the kernel);
-  * deck motion: evaluated in closed form at 1 kHz and linearly interpolated
-    to the platform steps (periods >= 2 s: interpolation error < 1 um);
+  * deck motion: evaluated in closed form at 200 Hz, cubic-Hermite interpolated
+    to the platform steps in the kernel (periods >= 2 s: error < 1 nm);
   * setpoints (compensation master): ``control_hz`` (default 200 Hz, the MRU
     rate and a CSP cycle of 5 ms), ``sd_drive_set_position_um`` with the CSP
     interpolation time = one control period and velocity feed-forward;
@@ -132,7 +132,7 @@ class SimConfig:
     plat_div: int = 4
     control_hz: float = 200.0
     log_hz: float = 1000.0
-    deck_hz: float = 1000.0
+    deck_hz: float = 200.0
     chunk_s: float | None = None            # default: one control period
     vbus_v: float = DEFAULT_VBUS_V
     motor: MotorParams = field(default_factory=MotorParams)
@@ -318,14 +318,25 @@ class Simulation:
                                                  for d in self.drives])
         self.t_s = 0.0
         self._deck_table = None
+        self._deck_i0 = 0
+
+    DECK_BLOCK_S = 20.0
+
+    def _deck_block(self, i0):
+        """Deck table rows i0 .. i0 + DECK_BLOCK_S * deck_hz + 3 of the 1 kHz grid."""
+        n = int(round(self.DECK_BLOCK_S * self.cfg.deck_hz)) + 3
+        rows, _ = self._deck_rows((i0 + np.arange(n)) / self.cfg.deck_hz)
+        self._deck_table = np.ascontiguousarray(rows)
+        self._deck_i0 = i0
 
     def true_deck_at(self, t):
         """True deck (heave_m, roll_rad, pitch_rad) at time t: from the run's 1 kHz
         table when t is on its grid, else evaluated in closed form."""
         x = t * self.cfg.deck_hz
         i = int(round(x))
-        if self._deck_table is not None and abs(x - i) < 1e-6 and 0 <= i < len(self._deck_table):
-            row = self._deck_table[i]
+        j = i - self._deck_i0
+        if self._deck_table is not None and abs(x - i) < 1e-6 and 0 <= j < len(self._deck_table):
+            row = self._deck_table[j]
             return float(row[0]), float(row[1]), float(row[2])
         d = self.scenario.deck_motion(np.array([t]))
         return float(d.heave_m[0]), float(d.roll_rad[0]), float(d.pitch_rad[0])
@@ -335,9 +346,10 @@ class Simulation:
         ts = np.asarray(ts, float)
         x = ts * self.cfg.deck_hz
         i = np.rint(x).astype(np.int64)
+        j = i - self._deck_i0
         tab = self._deck_table
-        if tab is not None and np.all(np.abs(x - i) < 1e-6) and i.min() >= 0 and i.max() < len(tab):
-            return tab[i, 0], tab[i, 1], tab[i, 2]
+        if tab is not None and np.all(np.abs(x - i) < 1e-6) and j.min() >= 0 and j.max() < len(tab):
+            return tab[j, 0], tab[j, 1], tab[j, 2]
         d = self.scenario.deck_motion(ts)
         return d.heave_m, d.roll_rad, d.pitch_rad
 
@@ -364,13 +376,10 @@ class Simulation:
         duration_s = nchunks * chunk_s
         metric_start = c.metric_start_s if c.metric_start_s is not None else min(2.0, duration_s / 2)
 
-        # deck motion at deck_hz over the whole run (closed form), interpolated per chunk
-        t_deck = np.arange(0.0, duration_s + 2.0 / c.deck_hz, 1.0 / c.deck_hz)
-        deck_rows, _ = self._deck_rows(t_deck)
-        deck_rows = np.ascontiguousarray(deck_rows)
-        self._deck_table = deck_rows
-
-        b0 = np.ascontiguousarray(deck_rows[0], dtype=float)
+        # deck motion: closed form on a 1 kHz grid, in blocks of DECK_BLOCK_S,
+        # linearly interpolated by the kernel
+        self._deck_block(0)
+        b0 = np.ascontiguousarray(self._deck_table[0], dtype=float)
         rc = hlib.hil_init_state(self.params, self.state, hffi.cast("double *", hffi.from_buffer(b0)))
         if rc != 0:
             raise RuntimeError("kernel: initial forward kinematics failed")
@@ -384,8 +393,6 @@ class Simulation:
         sig = ffi.new("sd_signals_t *")
         t_ctl = np.empty(nchunks)
         gains = np.empty((nchunks, 3))
-        deck_ptr = hffi.cast("double *", hffi.from_buffer(deck_rows))
-        deck_n = len(deck_rows)
         deck_dt = 1.0 / c.deck_hz
 
         bar = None
@@ -406,9 +413,14 @@ class Simulation:
             ts = time.perf_counter()
             self.setpoint_source.step(self, t0)
             setpoint_s += time.perf_counter() - ts
+            need = int(math.ceil((t0 + chunk_s) * c.deck_hz)) + 1
+            if need >= self._deck_i0 + len(self._deck_table):
+                self._deck_block(int(math.floor(t0 * c.deck_hz)))
+            tab = self._deck_table
             tk = time.perf_counter()
-            n = hlib.hil_run(self.params, self.state, self.drive_ptrs, nchunk, deck_ptr, deck_n, deck_dt,
-                             log, log_div, hffi.NULL, hffi.NULL)
+            n = hlib.hil_run(self.params, self.state, self.drive_ptrs, nchunk,
+                             hffi.cast("double *", hffi.from_buffer(tab)), len(tab), deck_dt,
+                             self._deck_i0 * deck_dt, log, log_div, hffi.NULL, hffi.NULL)
             kernel_s += time.perf_counter() - tk
             if n != rows_per_chunk:
                 raise RuntimeError("kernel returned %d" % n)

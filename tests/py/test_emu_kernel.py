@@ -71,7 +71,7 @@ def test_open_loop_plant_matches_reference(hil, plat_div):
     en = np.array([1, 1, 1, 1, 0, 1], np.uint8)
     log = hffi.new("hil_log_row_t[]", n)
     rows = hlib.hil_run(p, s, hffi.NULL, n, hffi.cast("double *", hffi.from_buffer(deck)), len(deck),
-                        dt * plat_div, log, 1, hffi.cast("uint16_t *", hffi.from_buffer(duty)),
+                        dt * plat_div, 0.0, log, 1, hffi.cast("uint16_t *", hffi.from_buffer(duty)),
                         hffi.cast("uint8_t *", hffi.from_buffer(en)))
     assert rows == n
     k = np.frombuffer(hffi.buffer(log), dtype=np.float64).reshape(n, 19)
@@ -122,7 +122,7 @@ def test_closed_loop_with_firmware_matches_reference(hil):
     ptrs = hffi.new("void *[6]", [hffi.cast("void *", ffi.cast("uintptr_t", d)) for d in drives_k])
     log = hffi.new("hil_log_row_t[]", n)
     assert hlib.hil_run(p, s, ptrs, n, hffi.cast("double *", hffi.from_buffer(deck)), len(deck),
-                        dt * cfg.plat_div, log, 1, hffi.NULL, hffi.NULL) == n
+                        dt * cfg.plat_div, 0.0, log, 1, hffi.NULL, hffi.NULL) == n
     k = np.frombuffer(hffi.buffer(log), dtype=np.float64).reshape(n, 19)
 
     tin, tout = ffi.new("sd_tick_in_t *"), ffi.new("sd_tick_out_t *")
@@ -140,3 +140,38 @@ def test_closed_loop_with_firmware_matches_reference(hil):
     assert np.allclose(k[:, 13:19], r[:, 13:19], atol=1e-6)
     # the drives moved their legs toward the targets (200 um * leg)
     assert np.all(np.abs(k[-1, 13:19]) > 0.0)
+
+
+def test_deck_interpolation_coarse_table(hil):
+    """A 200 Hz deck table (cubic Hermite in the kernel) moves the platform like the
+    exact deck at every platform step, and a table offset in time (deck_t0) works."""
+    hffi, hlib = hil
+    cfg = SimConfig()
+    p = _params(hffi, cfg)
+    dt = 1.0 / cfg.current_hz
+    duty = np.full((6, 3), 16384, np.uint16)
+    en = np.ones(6, np.uint8)
+    n = 2000
+
+    def run(deck, deck_dt, t0=0.0, start_ticks=0, first=None):
+        s = hffi.new("hil_state_t *")
+        s.ticks = start_ticks
+        s.t_s = start_ticks * dt
+        first = np.ascontiguousarray(deck[0] if first is None else first)
+        assert hlib.hil_init_state(p, s, hffi.cast("double *", hffi.from_buffer(first))) == 0
+        log = hffi.new("hil_log_row_t[]", n)
+        assert hlib.hil_run(p, s, hffi.NULL, n, hffi.cast("double *", hffi.from_buffer(deck)), len(deck),
+                            deck_dt, t0, log, 1, hffi.cast("uint16_t *", hffi.from_buffer(duty)),
+                            hffi.cast("uint8_t *", hffi.from_buffer(en))) == n
+        return np.frombuffer(hffi.buffer(log), dtype=np.float64).reshape(n, 19).copy()
+
+    fine = run(_deck(n // cfg.plat_div + 1, dt * cfg.plat_div), dt * cfg.plat_div)
+    coarse = run(_deck(25, 0.005), 0.005)
+    assert np.allclose(coarse[:, 1:13], fine[:, 1:13], atol=1e-10)
+    assert np.ptp(fine[:, 3]) > 1e-3                                 # the deck really moved it
+    # the same motion from a table that starts at t0 = 1 s, run from t = 1 s
+    full = _deck(200 + 26, 0.005)
+    rows = np.ascontiguousarray(full[200:])
+    shifted = run(rows, 0.005, t0=1.0, start_ticks=int(round(1.0 / dt)))
+    ref = run(full, 0.005, t0=0.0, start_ticks=int(round(1.0 / dt)), first=full[200])
+    assert np.allclose(shifted[:, 1:13], ref[:, 1:13], atol=1e-12)
