@@ -353,6 +353,11 @@ class Simulation:
         d = self.scenario.deck_motion(ts)
         return d.heave_m, d.roll_rad, d.pitch_rad
 
+    def deck_rows(self, t):
+        """(N, 9) kernel deck rows (z, roll, pitch, their rates, their accelerations)
+        at the times t, and the scenario's DeckMotion."""
+        return self._deck_rows(t)
+
     def _deck_rows(self, t):
         d = self.scenario.deck_motion(t)
         return np.stack([d.heave_m, d.roll_rad, d.pitch_rad, d.heave_v, d.roll_v, d.pitch_v,
