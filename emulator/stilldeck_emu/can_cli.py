@@ -98,9 +98,12 @@ def run_via_can(args) -> dict:
     from . import via_can
     from .cli import _make_scenario, _sim_config
     scen = _make_scenario(args)
+    # --setpoints plain: the master sends the compensating pose of the newest
+    # sample as it is (no prediction over the pipeline latency)
+    lead_ms = 0.0 if getattr(args, "setpoints", "predictive") == "plain" else None
     res, summary = via_can.run(scen, args.controller, seed=args.seed, duration_s=args.duration,
                                sim_config=_sim_config(args), cycle_ms=getattr(args, "cycle_ms", 5.0),
-                               bitrate=getattr(args, "bitrate", 1_000_000))
+                               bitrate=getattr(args, "bitrate", 1_000_000), lead_ms=lead_ms)
     d = res.to_json()
     d["via_can"] = True
     d.update(summary)

@@ -251,3 +251,109 @@ def run(scenario, controller="pid", *, seed=0, duration_s=10.0, sim_config=None,
                      setpoint_source=loop, fw=loop.fw)
     res = sim.run(duration_s, progress=progress)
     return res, loop.summary()
+
+
+# ---------------------------------------------------------------------------
+# figures: python -m stilldeck_emu.via_can [--duration S] [--realtime]
+
+def compare_direct(duration_s=10.0, cases=None, controllers=("pid", "bppid"), seed=0, progress=True):
+    """RMSE over CAN against direct calls for each case and controller."""
+    import sys
+    from .scenarios import SCENARIOS, make_scenario
+    from .sim import Simulation
+    rows = []
+    for case in cases or SCENARIOS:
+        for ctl in controllers:
+            if progress:
+                print(f"{case} / {ctl}: direct, then over CAN ({duration_s:g} s) ...", file=sys.stderr, flush=True)
+            d = Simulation(make_scenario(case, seed=seed), ctl, seed=seed).run(duration_s, progress=False).to_json()
+            res, s = run(make_scenario(case, seed=seed), ctl, seed=seed, duration_s=duration_s, progress=False)
+            c = res.to_json()
+            rows.append({"case": case, "controller": ctl, "direct": d["rmse"], "can": c["rmse"],
+                         "uncompensated": c["uncompensated_rmse"], "bus_load": s["bus_load"],
+                         "bus_load_max_100ms": s["bus_load_max_100ms"], "latency_ms": s["latency_ms"],
+                         "latency_to_reference_ms": s["latency_to_reference_ms"],
+                         "realtime_factor_can": c["realtime_factor"], "realtime_factor_direct": d["realtime_factor"]})
+    return rows
+
+
+def format_compare(rows) -> str:
+    out = [f"{'case':<16}{'ctl':<6}{'direction':<12}{'direct RMSE':>12}{'CAN RMSE':>12}{'diff':>9}"
+           f"{'bus load':>10}{'latency ms':>12}"]
+    for r in rows:
+        for k, label in (("heave_mm", "heave mm"), ("roll_deg", "roll deg"), ("pitch_deg", "pitch deg")):
+            d, c = r["direct"][k], r["can"][k]
+            out.append(f"{r['case']:<16}{r['controller']:<6}{label:<12}{d:>12.4g}{c:>12.4g}"
+                       f"{(c - d) / d * 100 if d else 0:>8.1f}%{r['bus_load']:>10.3f}{r['latency_ms']:>12.2f}")
+    return "\n".join(out)
+
+
+def realtime_check(duration_s=8.0, scenario="regular", port=None):
+    """serve and stilldeck compensate in two processes over udp_multicast."""
+    import json
+    import os
+    import random
+    import subprocess
+    import sys
+    port = port or 45000 + random.randrange(5000)
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    serve = subprocess.Popen([sys.executable, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port",
+                              str(port), "--scenario", scenario, "--duration", str(duration_s + 20), "--quiet"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=repo)
+    try:
+        time.sleep(1.5)
+        comp = subprocess.run([sys.executable, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port),
+                               "--json", "compensate", "--duration", str(duration_s), "--ramp-s", "0.5",
+                               "--scenario", scenario, "--max-s", str(duration_s + 15)],
+                              capture_output=True, text=True, timeout=duration_s + 30, cwd=repo)
+    finally:
+        serve.terminate()
+        out, err = serve.communicate(timeout=30)
+    if comp.returncode != 0:
+        raise RuntimeError("compensate failed: " + comp.stderr.strip().splitlines()[-1])
+    return json.loads(comp.stdout), json.loads(out)
+
+
+def main(argv=None):
+    import argparse
+    import json
+    ap = argparse.ArgumentParser(prog="python -m stilldeck_emu.via_can",
+                                 description="Figures of compensation over CAN: RMSE against direct calls, bus "
+                                 "load and latency (lockstep), or the real-time serve + compensate check.")
+    ap.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
+    ap.add_argument("--realtime", action="store_true", help="serve + stilldeck compensate over udp_multicast")
+    ap.add_argument("--cases", default=None, help="comma-separated scenarios (default all four)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.duration > 0:
+        ap.error("--duration must be positive")
+    if args.realtime:
+        comp, srv = realtime_check(args.duration)
+        win = [w for w in srv["windows"] if w["enabled_fraction"] == 1.0 and w["rms_heave_mm"] is not None]
+        if args.json:
+            print(json.dumps({"compensate": comp, "serve": srv}))
+            return 0
+        print("real time, serve + stilldeck compensate over udp_multicast (regular):")
+        for w in win:
+            print(f"  t={w['t_s']:5.1f} s residual heave {w['rms_heave_mm']:.3f} mm (deck {w['uncomp_heave_mm']:.1f}),"
+                  f" roll {w['rms_roll_deg']:.4f} deg, pitch {w['rms_pitch_deg']:.4f} deg (deck "
+                  f"{w['uncomp_roll_deg']:.3f})")
+        p = srv["pacer"]
+        print(f"  serve: realtime ratio {srv['realtime_ratio']}, CPU {srv['cpu_per_sim_s'] * 100:.0f} % of a core "
+              f"per simulated second, late chunks {p['late_fraction'] * 100:.1f} %, lag max {p['max_lag_ms']:.1f} ms "
+              f"mean {p['mean_lag_ms']:.2f} ms, scheduling {srv['scheduling']}")
+        print(f"  compensate: cycles {comp['cycles']}, overruns {comp['overruns']}, MRU lost {comp['mru_lost']}, "
+              f"latency estimate {comp['latency_est_ms']:.2f} ms, scheduling {comp['scheduling']}")
+        return 0
+    rows = compare_direct(args.duration, args.cases.split(",") if args.cases else None)
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(f"RMSE over CAN (lockstep, SYNC 5 ms, 1 Mbit/s) against direct calls, {args.duration:g} s runs:")
+        print(format_compare(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())
