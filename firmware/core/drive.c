@@ -89,14 +89,16 @@ static void apply_config(sd_drive_t *d, const sd_drive_config_t *c)
     d->dt_us = (1000000u + c->current_loop_hz / 2) / c->current_loop_hz;
     d->speed_dt_us = (uint32_t)(((uint64_t)c->speed_div * 1000000u + c->current_loop_hz / 2) / c->current_loop_hz);
     d->pos_dt_us = (uint32_t)(((uint64_t)c->pos_div * 1000000u + c->current_loop_hz / 2) / c->current_loop_hz);
-    d->ma_per_count_q16 = (int32_t)(((uint64_t)c->i_fullscale_ma * 65536u) / 2048u);
-    d->rad_per_count_q32 = TWO_PI_Q32 / (int64_t)c->encoder_cpr;
-    d->rad_per_um_q32 = TWO_PI_Q32 * (int64_t)c->reduction_x1000 / ((int64_t)1000 * c->screw_lead_um);
-    d->um_per_count_q24 = (((int64_t)c->screw_lead_um * 1000) << 24) / ((int64_t)c->encoder_cpr * c->reduction_x1000);
-    d->mrad_s_per_count_q16 = (int32_t)((TWO_PI_Q32 * 1000 / (int64_t)c->encoder_cpr) * (int64_t)c->current_loop_hz
-                                        / (int64_t)c->speed_div >> 16);
-    d->um_s_per_mrad_s_q16 = (int32_t)((((int64_t)c->screw_lead_um << 32) / c->reduction_x1000) * 65536 / TWO_PI_Q32);
-    d->mrad_s_per_um_s_q16 = (int32_t)((d->rad_per_um_q32 * 1000) >> 16);
+    uint64_t red = c->reduction_x1000, lead = c->screw_lead_um, cpr = c->encoder_cpr;
+    d->ma_per_count = fm_scale_make(c->i_fullscale_ma, 2048, 0);
+    d->mv_per_count = fm_scale_make(c->vbus_fullscale_mv, 4096, 0);
+    d->rad_per_count = fm_scale_make((uint64_t)TWO_PI_Q32, cpr, 32);
+    /* eq. 19: theta = stroke * 2 pi * ratio / lead; mrad per um = 2 pi red_x1000 / lead_um */
+    d->rad_per_um = fm_scale_make((uint64_t)TWO_PI_Q32 * red, lead * 1000, 32);
+    d->um_per_count = fm_scale_make(lead * 1000, cpr * red, 0);
+    d->mrad_s_per_count = fm_scale_make((uint64_t)TWO_PI_Q32 * 1000 * c->current_loop_hz, cpr * c->speed_div, 32);
+    d->um_s_per_mrad_s = fm_scale_make(lead << 32, (uint64_t)TWO_PI_Q32 * red, 0);
+    d->mrad_s_per_um_s = fm_scale_make((uint64_t)TWO_PI_Q32 * red, lead, 32);
 
     sd_enc_init(&d->enc, c->encoder_cpr, c->pole_pairs, c->elec_offset_counts);
     sd_foc_init(&d->foc, c->cur_kp_q16, c->cur_ki_q16, d->dt_us);
@@ -145,23 +147,23 @@ void sd_drive_get_config(const sd_drive_t *d, sd_drive_config_t *cfg)
 
 static int32_t counts_to_um(const sd_drive_t *d, int32_t counts)
 {
-    return fm_sat32(((int64_t)counts * d->um_per_count_q24 + (1 << 23)) >> 24);
+    return fm_scale_apply(counts, &d->um_per_count, 0);
 }
 
 static int32_t counts_to_rad_q16(const sd_drive_t *d, int32_t counts)
 {
-    return fm_sat32(((int64_t)counts * d->rad_per_count_q32) >> 16);
+    return fm_scale_apply(counts, &d->rad_per_count, 16);
 }
 
 static int32_t um_q16_to_rad_q16(const sd_drive_t *d, int64_t um_q16)
 {
-    /* |um_q16| < 2^47 and rad_per_um_q32 < 2^26 for valid configs: no overflow */
-    return fm_sat32((um_q16 >> 8) * d->rad_per_um_q32 >> 24);
+    /* the reference in um Q12 keeps |x| < 2^32 over the whole int32 um range */
+    return fm_scale_apply(um_q16 >> 4, &d->rad_per_um, 4);
 }
 
 static int32_t um_s_to_mrad_s(const sd_drive_t *d, int32_t v_um_s)
 {
-    return fm_sat32(((int64_t)v_um_s * d->mrad_s_per_um_s_q16) >> 16);
+    return fm_scale_apply(v_um_s, &d->mrad_s_per_um_s, 0);
 }
 
 static void latch(sd_drive_t *d, uint32_t bits)
@@ -221,7 +223,7 @@ static void speed_tick(sd_drive_t *d)
 {
     int32_t dc = (int32_t)((uint32_t)d->enc.pos_counts - (uint32_t)d->pos_at_speed_tick);
     d->pos_at_speed_tick = d->enc.pos_counts;
-    d->speed_act_mrad_s = fm_sat32(((int64_t)dc * d->mrad_s_per_count_q16) >> 16);
+    d->speed_act_mrad_s = fm_scale_apply(dc, &d->mrad_s_per_count, 0);
     if (!d->enabled) return;
     latch(d, sd_prot_speed(d->speed_act_mrad_s, d->cfg.speed_limit_mrad_s));
     if (!d->enabled) return;
@@ -233,10 +235,10 @@ void sd_drive_tick(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out)
     const sd_drive_config_t *c = &d->cfg;
     d->tick_count++;
     sd_enc_update(&d->enc, in->enc_count);
-    d->ia_ma = fm_sat32(((int64_t)((int32_t)in->adc_ia - 2048) * d->ma_per_count_q16) >> 16);
-    d->ib_ma = fm_sat32(((int64_t)((int32_t)in->adc_ib - 2048) * d->ma_per_count_q16) >> 16);
+    d->ia_ma = fm_scale_apply((int32_t)in->adc_ia - 2048, &d->ma_per_count, 0);
+    d->ib_ma = fm_scale_apply((int32_t)in->adc_ib - 2048, &d->ma_per_count, 0);
     d->ic_ma = -d->ia_ma - d->ib_ma;
-    d->vbus_mv = (int32_t)(((uint64_t)in->adc_vbus * c->vbus_fullscale_mv) >> 12);
+    d->vbus_mv = fm_scale_apply(in->adc_vbus, &d->mv_per_count, 0);
     d->inv_vbus_q40 = fm_recip_q40(d->vbus_mv > 1000 ? (uint32_t)d->vbus_mv : 1000u);
 
     if (d->enabled) {
@@ -365,7 +367,7 @@ void sd_drive_signals(const sd_drive_t *d, sd_signals_t *s)
 {
     s->pos_ref_um = d->pos_ref_um;
     s->pos_act_um = d->pos_act_um;
-    s->vel_act_um_s = fm_sat32(((int64_t)d->speed_act_mrad_s * d->um_s_per_mrad_s_q16) >> 16);
+    s->vel_act_um_s = fm_scale_apply(d->speed_act_mrad_s, &d->um_s_per_mrad_s, 0);
     s->speed_ref_mrad_s = d->speed_ref_mrad_s;
     s->speed_act_mrad_s = d->speed_act_mrad_s;
     s->iq_ref_ma = d->iq_ref_ma;

@@ -13,17 +13,20 @@
 #include "bppid.h"
 #include "traj.h"
 #include "protect.h"
+#include "fixmath.h"
 
 struct sd_drive {
     sd_drive_config_t cfg;
     /* conversion constants, computed when the configuration is accepted */
-    int32_t  ma_per_count_q16;      /* phase current per ADC count */
-    int64_t  rad_per_count_q32;     /* motor angle per encoder count */
-    int64_t  rad_per_um_q32;        /* motor angle per um of stroke (eq. 19) */
-    int64_t  um_per_count_q24;      /* stroke per encoder count */
-    int32_t  mrad_s_per_count_q16;  /* speed per count moved in one speed period */
-    int32_t  um_s_per_mrad_s_q16;   /* stroke velocity per motor speed */
-    int32_t  mrad_s_per_um_s_q16;   /* motor speed per stroke velocity */
+    /* (fm_scale_t: 31-bit mantissa + shift, see fixmath.h) */
+    fm_scale_t ma_per_count;        /* phase current per ADC count, mA */
+    fm_scale_t mv_per_count;        /* DC bus per ADC count, mV */
+    fm_scale_t rad_per_count;       /* motor angle per encoder count */
+    fm_scale_t rad_per_um;          /* motor angle per um of stroke (eq. 19) */
+    fm_scale_t um_per_count;        /* stroke per encoder count */
+    fm_scale_t mrad_s_per_count;    /* speed per count moved in one speed period */
+    fm_scale_t um_s_per_mrad_s;     /* stroke velocity per motor speed */
+    fm_scale_t mrad_s_per_um_s;     /* motor speed per stroke velocity */
     uint32_t dt_us, speed_dt_us, pos_dt_us;
     /* modules */
     sd_enc_t    enc;

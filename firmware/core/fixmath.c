@@ -126,3 +126,39 @@ uint32_t fm_wrap_u(int64_t x, uint32_t m)
     }
     return (uint32_t)x;
 }
+
+fm_scale_t fm_scale_make(uint64_t num, uint64_t den, unsigned pre)
+{
+    fm_scale_t s = { 0, 0 };
+    if (num == 0 || den == 0 || den >= ((uint64_t)1 << 62)) return s;
+    uint64_t q = num / den, r = num % den;
+    int sh = (int)pre;
+    /* too many integer bits: drop the low ones */
+    while (q >= ((uint64_t)1 << 31)) { q >>= 1; sh--; r = 0; }
+    /* too few: long division, one quotient bit at a time */
+    while (q < ((uint64_t)1 << 30)) {
+        r <<= 1;
+        q <<= 1;
+        if (r >= den) { r -= den; q |= 1; }
+        sh++;
+    }
+    if (2 * r >= den) q++;                            /* round the last bit */
+    if (q >= ((uint64_t)1 << 31)) { q >>= 1; sh--; }
+    s.m = (int64_t)q;
+    s.sh = sh;
+    return s;
+}
+
+int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta)
+{
+    int64_t p = x * s->m;                             /* |x| < 2^32, m < 2^31 */
+    int n = s->sh - delta;
+    if (n <= 0) {
+        /* a scale above 2^31 x 2^delta would be needed: saturate */
+        int64_t lim = INT32_MAX;
+        if (n < -31 || p > (lim >> -n) || p < -(lim >> -n)) return p >= 0 ? INT32_MAX : INT32_MIN;
+        return (int32_t)(p * ((int64_t)1 << -n));
+    }
+    if (n > 62) return 0;
+    return fm_rshift_round64(p, (unsigned)n);
+}

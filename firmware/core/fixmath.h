@@ -86,4 +86,17 @@ uint32_t fm_recip_q40(uint32_t x);
 /* x mod m into [0, m) for m in 1..2^30, without division (a shift ladder). */
 uint32_t fm_wrap_u(int64_t x, uint32_t m);
 
+/* A conversion factor m / 2^sh with m normalised to [2^30, 2^31) (31-bit
+ * relative precision whatever the magnitude). Built at configuration time
+ * (divides), applied per tick with one multiply and a shift. */
+typedef struct fm_scale {
+    int64_t m;
+    int32_t sh;
+} fm_scale_t;
+
+/* num / (den * 2^pre); num, den > 0 (den < 2^62). A zero num or den gives 0. */
+fm_scale_t fm_scale_make(uint64_t num, uint64_t den, unsigned pre);
+/* round(x * scale * 2^delta), saturated to int32; |x| < 2^32. */
+int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta);
+
 #endif

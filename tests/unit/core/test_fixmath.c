@@ -131,6 +131,43 @@ static void test_clz(void)
     TEST_ASSERT_EQUAL_UINT(13, fm_clz32(310000));
 }
 
+static void test_scale(void)
+{
+    /* 2 pi / 16384 (with 2 pi = 26986075409 / 2^32): x counts -> rad Q16 */
+    fm_scale_t k = fm_scale_make(26986075409ull, 16384, 32);
+    TEST_ASSERT_TRUE(k.m >= (1 << 30) && k.m < ((int64_t)1 << 31));
+    TEST_ASSERT_INT_WITHIN(1, (int32_t)llround(245760 * 2 * PI_D / 16384 * 65536), fm_scale_apply(245760, &k, 16));
+    TEST_ASSERT_INT_WITHIN(1, (int32_t)llround(-245760 * 2 * PI_D / 16384 * 65536), fm_scale_apply(-245760, &k, 16));
+    /* large factor (1917 mrad/s per count) and small factor (1/2048) */
+    fm_scale_t big = fm_scale_make(26986075409ull * 1000 * 20000, 16384 * 4, 32);
+    TEST_ASSERT_INT_WITHIN(1, (int32_t)llround(300 * 2 * PI_D / 16384 / 200e-6 * 1000), fm_scale_apply(300, &big, 0));
+    fm_scale_t small = fm_scale_make(1, 2048, 0);
+    TEST_ASSERT_EQUAL_INT32(1, fm_scale_apply(2048, &small, 0));
+    TEST_ASSERT_EQUAL_INT32(1, fm_scale_apply(1024, &small, 0));      /* rounds half up */
+    TEST_ASSERT_EQUAL_INT32(0, fm_scale_apply(1023, &small, 0));
+    /* exact integers stay exact */
+    fm_scale_t three = fm_scale_make(3, 1, 0);
+    TEST_ASSERT_EQUAL_INT32(-3000, fm_scale_apply(-1000, &three, 0));
+    TEST_ASSERT_EQUAL_INT32(INT32_MAX, fm_scale_apply(((int64_t)1 << 32) - 1, &three, 0));   /* saturates */
+    TEST_ASSERT_EQUAL_INT32(INT32_MIN, fm_scale_apply(-((int64_t)1 << 32) + 1, &three, 0));
+    TEST_ASSERT_EQUAL_INT32(INT32_MAX, fm_scale_apply(1, &three, 40));                     /* huge delta */
+    /* degenerate inputs give a zero scale */
+    fm_scale_t z = fm_scale_make(0, 5, 0);
+    TEST_ASSERT_EQUAL_INT32(0, fm_scale_apply(123456, &z, 0));
+    z = fm_scale_make(5, 0, 0);
+    TEST_ASSERT_EQUAL_INT32(0, fm_scale_apply(123456, &z, 0));
+    /* relative precision ~2^-30 over many ratios */
+    uint64_t n = 1;
+    for (int i = 0; i < 500; i++) {
+        n = n * 6364136223846793005ull + 1442695040888963407ull;
+        uint64_t num = (n >> 20) + 1, den = (n & 0xFFFFFF) + 1;
+        fm_scale_t f = fm_scale_make(num, den, 20);
+        double want = (double)num / (double)den / 1048576.0;
+        double got = (double)f.m / ldexp(1.0, f.sh);
+        TEST_ASSERT_TRUE(fabs(got - want) <= want * 2e-9);
+    }
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -142,5 +179,6 @@ int main(void)
     RUN_TEST(test_recip);
     RUN_TEST(test_wrap);
     RUN_TEST(test_clz);
+    RUN_TEST(test_scale);
     return UNITY_END();
 }
