@@ -28,6 +28,9 @@ struct sd_node {
     uint8_t  enable_fault;       /* the drive refused to enable */
     uint8_t  limit_active;       /* last CSP target was clamped to the soft limits */
     uint8_t  in_update;          /* re-entrancy guard of the state machine update */
+    uint8_t  pp_ack;             /* profile position: set-point acknowledged (statusword bit 12) */
+    uint8_t  pp_cw_prev;         /* controlword bits 4 and 8 of the last profile-position step */
+    int32_t  pp_target_um;       /* profile position: the accepted target */
     uint8_t  qs_comm;            /* quick stop from a communication loss: always ends in Switch On Disabled */
 };
 
@@ -37,6 +40,7 @@ void sd_node_update(sd_node_t *n);
 void sd_node_on_sync(void *ctx, uint32_t period_us);
 void sd_node_on_comm_loss(void *ctx, uint8_t source);
 void sd_node_on_nmt(void *ctx, uint8_t from, uint8_t to);
+void sd_node_pp_step(sd_node_t *n);
 /* node_od.c */
 uint32_t sd_node_od_check(void *ctx, const co_od_entry_t *e, const uint8_t *val, uint32_t len);
 void     sd_node_od_written(void *ctx, const co_od_entry_t *e);

@@ -78,6 +78,8 @@ static void apply(sd_node_t *n, uint8_t act)
             /* No jump: the next CSP target starts from here unless the master sends one. */
             r->target_position = n->sig.pos_act_um;
             r->target_velocity = 0;
+            n->pp_target_um = n->sig.pos_act_um;
+            n->pp_ack = 0;
             if (r->modes_display == 9) (void)sd_drive_set_velocity_um_s(&n->drive, 0);
         }
     }
@@ -102,10 +104,18 @@ static void statusword(sd_node_t *n)
 {
     co_od_ram_t *r = &n->co.ram;
     uint16_t sw = co_ds402_statusword(&n->ds402);
+    bool oe = n->ds402.state == DS402_OPERATION_ENABLED;
     if (n->sig.vbus_mv >= 0 && (uint32_t)n->sig.vbus_mv >= n->cfg.vbus_min_mv) sw |= 0x0010u;  /* voltage enabled */
     sw |= 0x0200u;                                                   /* remote: controlword in effect */
     if (n->limit_active) sw |= 0x0800u;                              /* internal limit active */
-    if (n->ds402.state == DS402_OPERATION_ENABLED) sw |= 0x1000u;   /* CSP/CSV: drive follows the command */
+    if (r->modes_display == 1) {
+        int32_t e = n->sig.pos_act_um - n->pp_target_um;
+        if (oe && n->sig.pos_ref_um == n->pp_target_um && e <= (int32_t)r->position_window
+            && -e <= (int32_t)r->position_window) sw |= 0x0400u;     /* target reached */
+        if (n->pp_ack) sw |= 0x1000u;                                /* set-point acknowledge */
+    } else if (oe) {
+        sw |= 0x1000u;                                               /* CSP/CSV: drive follows the command */
+    }
     if (n->sig.faults & SD_FAULT_FOLLOWING) sw |= 0x2000u;          /* following error */
     r->statusword = sw;
 }
@@ -134,6 +144,40 @@ void sd_node_update(sd_node_t *n)
     } while (n->ds402.state != before && --guard);
     statusword(n);
     n->in_update = 0;
+}
+
+/* Profile position (mode 1): a rising edge of controlword bit 4 takes 0x607A
+ * (bit 6: relative to the last target) and moves there at 0x6081 in a straight
+ * line (the drive's linear interpolation, no acceleration phase); bit 8 (halt)
+ * ramps down with 0x6085. Bit 12 of the statusword acknowledges the set-point
+ * until bit 4 goes low; bit 10 is set once the move is done and the actual
+ * position is within 0x6067. */
+void sd_node_pp_step(sd_node_t *n)
+{
+    co_od_ram_t *r = &n->co.ram;
+    uint16_t cw = r->controlword;
+    uint8_t now = (uint8_t)(((cw >> 4) & 1u) | ((cw >> 7) & 2u));   /* bit0 = new set-point, bit1 = halt */
+    uint8_t rise = (uint8_t)(now & ~n->pp_cw_prev);
+    n->pp_cw_prev = now;
+    if (!(now & 1u)) n->pp_ack = 0;
+    if (r->modes_display != 1 || n->ds402.state != DS402_OPERATION_ENABLED) return;
+    if (rise & 2u) sd_drive_quick_stop(&n->drive, r->quick_stop_decel);
+    if ((rise & 1u) && !(now & 2u)) {
+        int64_t t = (cw & 0x40u) ? (int64_t)n->pp_target_um + r->target_position : (int64_t)r->target_position;
+        int64_t dist;
+        uint64_t us;
+        n->limit_active = 0;
+        if (t > n->cfg.stroke_max_um) { t = n->cfg.stroke_max_um; n->limit_active = 1; }
+        if (t < n->cfg.stroke_min_um) { t = n->cfg.stroke_min_um; n->limit_active = 1; }
+        dist = t - n->sig.pos_ref_um;
+        if (dist < 0) dist = -dist;
+        us = ((uint64_t)dist * 1000000u) / (r->profile_velocity ? r->profile_velocity : 1u);
+        if (us > 0xFFFFFFFFu) us = 0xFFFFFFFFu;
+        n->pp_target_um = (int32_t)t;
+        (void)sd_drive_set_position_um(&n->drive, (int32_t)t, 0, (uint32_t)us);
+        n->pp_ack = 1;
+    }
+    statusword(n);
 }
 
 /* Interpolation period from 0x60C2, else 0x1006, else the measured SYNC interval. */

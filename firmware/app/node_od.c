@@ -36,7 +36,7 @@ uint32_t sd_node_od_check(void *ctx, const co_od_entry_t *e, const uint8_t *val,
     }
     switch (e->index) {
     case 0x6060u:
-        return (s == 8 || s == 9) ? CO_AB_NONE : CO_AB_VALUE;
+        return (s == 1 || s == 8 || s == 9) ? CO_AB_NONE : CO_AB_VALUE;
     case 0x605Au:
         return (s == 0 || s == 1 || s == 2 || s == 5 || s == 6) ? CO_AB_NONE : CO_AB_VALUE;
     case 0x607Au:
@@ -61,11 +61,15 @@ void sd_node_od_written(void *ctx, const co_od_entry_t *e)
     switch (e->index) {
     case 0x6040u:
         sd_node_update(n);
+        sd_node_pp_step(n);
         break;
     case 0x6060u:
-        if (r->modes_of_operation != 8 && r->modes_of_operation != 9) break;   /* RPDO: unsupported ignored */
+        if (r->modes_of_operation != 1 && r->modes_of_operation != 8 && r->modes_of_operation != 9)
+            break;                                       /* RPDO: unsupported ignored */
         if (r->modes_of_operation == r->modes_display) break;
         r->modes_display = r->modes_of_operation;
+        n->pp_ack = 0;
+        n->pp_target_um = n->sig.pos_ref_um;
         if (sd_drive_set_mode(&n->drive, r->modes_display == 9 ? SD_MODE_VELOCITY : SD_MODE_POSITION) == SD_OK
             && n->sig.enabled) {
             /* Bumpless: hold where we are in the new mode. */

@@ -344,3 +344,30 @@ def test_fault_emcy_and_fault_reset(rig):
     node.state = "OPERATION ENABLED"
     assert bridge.signals()["enabled"] == 1
     node.state = "SWITCH ON DISABLED"
+
+
+@pytest.mark.timeout(30)
+def test_profile_position_reaches_target(rig):
+    network, node, bridge = rig
+    node.setup_402_state_machine()
+    node.nmt.state = "OPERATIONAL"
+    network.sync.start(0.005)
+    node.op_mode = "PROFILED POSITION"
+    assert node.op_mode == "PROFILED POSITION"
+    node.state = "SWITCH ON DISABLED"
+    node.state = "OPERATION ENABLED"
+    node.sdo[0x6081].raw = 50000                 # 50 mm/s
+    start = node.sdo[0x6064].raw
+    node.sdo[0x607A].raw = start + 5000
+    node.controlword = 0x1F                      # new set-point
+    node.check_statusword(0.5)
+    assert node.statusword & 0x1000              # acknowledged
+    node.controlword = 0x0F
+    deadline = time.monotonic() + 3
+    while not node.check_statusword(0.5) & 0x0400 and time.monotonic() < deadline:
+        pass
+    assert node.statusword & 0x0400              # target reached
+    # the same TPDO1 carries the position: within the window 0x6067 (100 um)
+    assert abs(node.tpdo_values[0x6064] - (start + 5000)) <= 100
+    assert node.sdo[0x6062].raw == start + 5000
+    node.state = "SWITCH ON DISABLED"

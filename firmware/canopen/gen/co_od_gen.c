@@ -224,6 +224,7 @@ static const co_od_entry_t co_od_table[CO_OD_ENTRY_COUNT] = {
     {0x6064u, 0u, CO_T_I32, CO_A_R | CO_A_TPDO, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, position_actual), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
     {0x6065u, 0u, CO_T_U32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, following_window_um), 0x00004E20u, 0x00000001u, 0x000F4240u, 0},
     {0x6066u, 0u, CO_T_U16, CO_A_RW, CO_S_RAM, CO_F_HOOK | CO_F_RANGE | CO_F_APP, 2u, offsetof(co_od_ram_t, following_time_ms), 0x00000064u, 0x00000001u, 0x0000EA60u, 0},
+    {0x6067u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 4u, offsetof(co_od_ram_t, position_window), 0x00000064u, 0x00000000u, 0x000186A0u, 0},
     {0x606Cu, 0u, CO_T_I32, CO_A_R | CO_A_TPDO, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, velocity_actual), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
     {0x6075u, 0u, CO_T_U32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, motor_rated_current), 0x00002710u, 0x00000000u, 0xFFFFFFFFu, 0},
     {0x6077u, 0u, CO_T_I16, CO_A_R | CO_A_TPDO, CO_S_RAM, CO_F_APP, 2u, offsetof(co_od_ram_t, torque_actual), 0x00000000u, 0xFFFF8000u, 0x00007FFFu, 0},
@@ -233,6 +234,7 @@ static const co_od_entry_t co_od_table[CO_OD_ENTRY_COUNT] = {
     {0x607Du, 0u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, sw_pos_limit_count), 0x00000002u, 0x00000000u, 0x000000FFu, 0},
     {0x607Du, 1u, CO_T_I32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, stroke_min_um), 0xFFFE7960u, 0xFFFE7960u, 0x00000000u, 0},
     {0x607Du, 2u, CO_T_I32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, stroke_max_um), 0x000186A0u, 0x00000000u, 0x000186A0u, 0},
+    {0x6081u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 4u, offsetof(co_od_ram_t, profile_velocity), 0x00004E20u, 0x00000001u, 0x000F4240u, 0},
     {0x6085u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 4u, offsetof(co_od_ram_t, quick_stop_decel), 0x001E8480u, 0x000003E8u, 0x05F5E100u, 0},
     {0x60B1u, 0u, CO_T_I32, CO_A_RW | CO_A_RPDO, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, velocity_offset), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
     {0x60C2u, 0u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, interp_period_count), 0x00000002u, 0x00000000u, 0x000000FFu, 0},
@@ -240,7 +242,7 @@ static const co_od_entry_t co_od_table[CO_OD_ENTRY_COUNT] = {
     {0x60C2u, 2u, CO_T_I8, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 1u, offsetof(co_od_ram_t, interp_period_index), 0xFFFFFFFDu, 0xFFFFFFFAu, 0xFFFFFFFFu, 0},
     {0x60F4u, 0u, CO_T_I32, CO_A_R | CO_A_TPDO, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, following_error), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
     {0x60FFu, 0u, CO_T_I32, CO_A_RW | CO_A_RPDO, CO_S_RAM, CO_F_HOOK | CO_F_APP, 4u, offsetof(co_od_ram_t, target_velocity), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
-    {0x6502u, 0u, CO_T_U32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, supported_modes), 0x00000180u, 0x00000000u, 0xFFFFFFFFu, 0},
+    {0x6502u, 0u, CO_T_U32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, supported_modes), 0x00000181u, 0x00000000u, 0xFFFFFFFFu, 0},
 };
 
 const co_od_entry_t *co_od_gen_table(uint16_t *count)

@@ -111,10 +111,12 @@ typedef struct co_od_ram {
     uint32_t program_status_crc32;   /* 0x2F00:2 */
     int32_t position_demand;   /* 0x6062:0 */
     int32_t position_actual;   /* 0x6064:0 */
+    uint32_t position_window;   /* 0x6067:0 */
     int32_t velocity_actual;   /* 0x606C:0 */
     uint32_t motor_rated_current;   /* 0x6075:0 */
     uint32_t dc_link_voltage;   /* 0x6079:0 */
     int32_t target_position;   /* 0x607A:0 */
+    uint32_t profile_velocity;   /* 0x6081:0 */
     uint32_t quick_stop_decel;   /* 0x6085:0 */
     int32_t velocity_offset;   /* 0x60B1:0 */
     int32_t following_error;   /* 0x60F4:0 */
@@ -190,7 +192,7 @@ typedef struct co_od_ram {
     char sw_version[33];   /* 0x100A:0 */
 } co_od_ram_t;
 
-#define CO_OD_ENTRY_COUNT 209u
-#define CO_OD_OBJECT_COUNT 65u
+#define CO_OD_ENTRY_COUNT 211u
+#define CO_OD_OBJECT_COUNT 67u
 
 #endif

@@ -136,6 +136,41 @@ static void test_csv_mode(void)
     TEST_ASSERT_EQUAL(SD_MODE_POSITION, s.mode);
 }
 
+static void test_profile_position(void)
+{
+    sd_signals_t s;
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x6060, 0, 1, 1));
+    TEST_ASSERT_EQUAL(1, (int8_t)rd(0x6061, 0));
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x6081, 0, 10000, 4));        /* 10 mm/s */
+    cw(0x06); cw(0x07); cw(0x0F); is(OE);
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x607A, 0, 2000, 4));
+    cw(0x1F);                                                          /* new set-point */
+    TEST_ASSERT_BITS_HIGH(0x1000, statusword());                       /* acknowledged */
+    TEST_ASSERT_BITS_LOW(0x0400, statusword());
+    cw(0x0F);
+    TEST_ASSERT_BITS_LOW(0x1000, statusword());
+    ticks(2000);                                                       /* 100 ms: half way */
+    sd_drive_signals(sd_node_drive(N), &s);
+    TEST_ASSERT_INT_WITHIN(60, 1000, s.pos_ref_um);
+    ticks(2400);
+    sd_drive_signals(sd_node_drive(N), &s);
+    TEST_ASSERT_EQUAL(2000, s.pos_ref_um);
+    TEST_ASSERT_BITS_LOW(0x0400, statusword());                        /* the encoder did not move */
+    /* relative move of -500 from the last target */
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x607A, 0, (uint32_t)-500, 4));
+    cw(0x5F);
+    ticks(2000);
+    sd_drive_signals(sd_node_drive(N), &s);
+    TEST_ASSERT_EQUAL(1500, s.pos_ref_um);
+    /* halt: ramps down and holds */
+    cw(0x4F);
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x607A, 0, 20000, 4));
+    cw(0x1F); ticks(100); cw(0x10F);
+    sd_drive_signals(sd_node_drive(N), &s);
+    TEST_ASSERT_TRUE(s.pos_ref_um < 20000);
+    TEST_ASSERT_EQUAL_HEX32(0x181, rd(0x6502, 0));
+}
+
 static void test_nmt_stop_while_enabled_quick_stops(void)
 {
     cw(0x06); cw(0x07); cw(0x0F); is(OE);
@@ -154,6 +189,7 @@ int main(void)
     RUN_TEST(test_fault_13_14_15_with_emcy);
     RUN_TEST(test_csp_target_latched_on_sync_and_interpolated);
     RUN_TEST(test_csv_mode);
+    RUN_TEST(test_profile_position);
     RUN_TEST(test_nmt_stop_while_enabled_quick_stops);
     return UNITY_END();
 }
