@@ -87,6 +87,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
     gw = Gateway(bus, interface, channel, **kw)
 
     hffi, hlib = sim.hil
+    _rows = getattr(sim, "deck_rows", None) or sim._deck_rows
     nchunk = int(round(chunk_s * cfg.current_hz))
     # the kernel reads the deck from a table sampled from its t_s = 0: for an
     # unbounded run each chunk gets its own 3-row table and t_s restarts at 0
@@ -96,7 +97,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
     log_div = nchunk                      # one log row per chunk
     log = hffi.new("hil_log_row_t[]", 1)
     log_buf = np.frombuffer(hffi.buffer(log), dtype=np.float64).reshape(1, 19)
-    rows0, _ = sim._deck_rows(np.array([0.0]))
+    rows0, _ = _rows(np.array([0.0]))
     b0 = np.ascontiguousarray(rows0[0], dtype=float)
     if hlib.hil_init_state(sim.params, sim.state, hffi.cast("double *", hffi.from_buffer(b0))) != 0:
         raise RuntimeError("kernel: initial forward kinematics failed")
@@ -144,7 +145,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
             bus.advance_to(t)
             fwnodes.process(t)
             mru.poll(t)
-            d2, _ = sim._deck_rows(np.array([t, t + chunk_s, t + 2 * chunk_s]))
+            d2, _ = _rows(np.array([t, t + chunk_s, t + 2 * chunk_s]))
             deck[:] = d2
             on = power_on()
             if braked and on:            # release: the top where the legs and the deck put it
