@@ -389,8 +389,9 @@ def gen_md(objs):
                 d = f'"{d}"'
             rng = "" if e.lo is None and e.hi is None else f"{'' if e.lo is None else e.lo}..{'' if e.hi is None else e.hi}"
             name = o.title if o.kind == "VAR" else f"{o.title}: {e.name}"
+            desc = e.desc.replace("|", "\\|")
             out.append(f"| 0x{o.index:04X} | {e.sub} | {name} | {e.typ} | {e.access} | "
-                       f"{ {'t': 'T', 'r': 'R', '-': ''}[e.pdo]} | {d} | {rng} | {e.store} | {e.desc} |")
+                       f"{ {'t': 'T', 'r': 'R', '-': ''}[e.pdo]} | {d} | {rng} | {e.store} | {desc} |")
     out.append("")
     return "\n".join(out)
 
