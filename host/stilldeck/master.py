@@ -159,7 +159,10 @@ class CompensationMaster:
         if not 0.0005 <= cycle_s <= 0.1:
             raise ValueError(f"cycle {cycle_s * 1e3:g} ms outside 0.5..100 ms")
         self.send = send
+        if any(not 1 <= n <= 6 for n in nodes):
+            raise ValueError(f"drive node-IDs are the legs 1..6, got {list(nodes)}")
         self.nodes = {n: NodeStatus(n) for n in nodes}
+        self._leg_index = [n - 1 for n in self.nodes]
         self.cycle_s = cycle_s
         self.lead_s = 2 * cycle_s if lead_s is None else lead_s
         self.ramp_s, self.settle_s, self.duration_s = ramp_s, settle_s, duration_s
@@ -460,6 +463,7 @@ class CompensationMaster:
         rs = np.array([r - rv * dt, r, r + rv * dt])
         ps = np.array([p - pv * dt, p, p + pv * dt])
         legs = stewart.stroke_um(stewart.compensating_leg_lengths(hs, rs, ps))   # (3, 6)
+        legs = legs[:, self._leg_index]            # drive node n runs leg n
         return legs[1], (legs[2] - legs[0]) / (2 * dt)
 
     def _cycle(self, t_sync):

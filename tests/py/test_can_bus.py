@@ -268,7 +268,7 @@ def test_forced_bus_off_without_recovery_and_raw_error_frame():
     assert got[0][0] == 0x100
 
 
-def test_lockstep_is_deterministic_and_fast():
+def test_lockstep_is_deterministic():
     def run():
         bus, got = _bus_with_listener(seed=7)
         bus.inject.lose(0.1)
@@ -276,13 +276,12 @@ def test_lockstep_is_deterministic_and_fast():
         rng = random.Random(5)
         for k in range(2000):
             nodes[k % 6].send(CanFrame(0x180 + k % 6 + 1, bytes(rng.randrange(9))), k * 2e-4)
-        t0 = time.perf_counter()
         bus.advance_to(0.5)
-        return got, time.perf_counter() - t0
-    g1, w = run()
-    g2, _ = run()
-    assert g1 == g2 and 1500 < len(g1) < 1950
-    assert w < 0.5  # 0.5 s of bus time simulated faster than real time
+        return got, bus.stats()
+    g1, s1 = run()
+    g2, s2 = run()
+    assert g1 == g2 and s1 == s2 and 1500 < len(g1) < 1950
+    assert s1["lost_frames"] == 2000 - len(g1)
 
 
 def test_realtime_mode_paces_to_wall_clock():

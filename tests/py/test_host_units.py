@@ -1,0 +1,178 @@
+"""Host-tool units: node lists, the CiA 402 planner, object addressing,
+value encoding, MRU decoding, and the master's error paths against a tiny
+fake drive (the real behaviour is tested against the firmware nodes in
+test_host_cli.py and test_can_via.py)."""
+import struct
+
+import pytest
+
+from stilldeck import cia402, od
+from stilldeck.cli import parse_nodes
+from stilldeck.errors import BadArgument, abort_meaning
+from stilldeck.master import CompensationMaster, decode_mru
+from stilldeck_emu import mru
+
+pytestmark = pytest.mark.timeout(30)
+
+
+def test_parse_nodes():
+    assert parse_nodes("1-6") == [1, 2, 3, 4, 5, 6]
+    assert parse_nodes("3,1,1") == [1, 3]
+    assert parse_nodes("all") == list(range(1, 7))
+    for bad in ("0", "6-2", "x", "1-200"):
+        with pytest.raises(Exception):
+            parse_nodes(bad)
+
+
+# A statusword per state and the controlword effects (CiA 402 transitions)
+_SW = {"SWITCH ON DISABLED": 0x0240, "READY TO SWITCH ON": 0x0221, "SWITCHED ON": 0x0233,
+       "OPERATION ENABLED": 0x0237, "QUICK STOP ACTIVE": 0x0217, "FAULT": 0x0208}
+
+
+def _apply(state, cw, prev_cw=0):
+    if state == "FAULT":
+        return "SWITCH ON DISABLED" if (cw & 0x80 and not prev_cw & 0x80) else "FAULT"
+    if cw & 0x02 == 0:
+        return "SWITCH ON DISABLED"                           # disable voltage
+    if cw & 0x04 == 0:
+        return "QUICK STOP ACTIVE" if state == "OPERATION ENABLED" else "SWITCH ON DISABLED"
+    if state == "QUICK STOP ACTIVE":
+        return state
+    low = cw & 0x0F
+    if low == 0x06:
+        return "READY TO SWITCH ON"
+    if low == 0x07:
+        return "SWITCHED ON" if state != "SWITCH ON DISABLED" else state
+    if low == 0x0F:
+        return {"SWITCHED ON": "OPERATION ENABLED", "OPERATION ENABLED": "OPERATION ENABLED"}.get(state, state)
+    return state
+
+
+@pytest.mark.parametrize("start", list(_SW))
+@pytest.mark.parametrize("target", list(cia402.TARGETS.values()))
+def test_cia402_plan_reaches_every_target(start, target):
+    state, prev = start, 0
+    for cw in cia402.plan(start, target):
+        state, prev = _apply(state, cw, prev), cw
+    assert state == target
+    assert cia402.state_of(_SW[start]) == start
+
+
+def test_statusword_decoding():
+    assert cia402.state_of(0x0000) == "NOT READY TO SWITCH ON"
+    assert cia402.state_of(0x1237) == "OPERATION ENABLED"
+    assert "following error" in cia402.describe(0x2218)
+    with pytest.raises(ValueError):
+        cia402.plan("SWITCHED ON", "FLYING")
+
+
+def test_object_addressing_and_values():
+    assert od.resolve("0x6041:0")[:2] == (0x6041, 0)
+    assert od.resolve("6041")[:2] == (0x6041, 0)
+    assert od.resolve("1018:2")[:2] == (0x1018, 2)
+    with pytest.raises(BadArgument, match="no EDS"):
+        od.resolve("Statusword", None)
+    assert od.encode("0x10", "u16") == b"\x10\x00"
+    assert od.encode("-2", "i8") == b"\xfe"
+    assert od.decode(b"\xfe\xff\xff\xff", "i32") == -2
+    with pytest.raises(BadArgument, match="does not fit"):
+        od.encode("300", "u8")
+    with pytest.raises(BadArgument, match="--type"):
+        od.encode("1", None)
+    with pytest.raises(BadArgument, match="unknown type"):
+        od.type_for(None, "float")
+    assert abort_meaning(0x06020000) == "object does not exist in the object dictionary"
+
+
+def test_object_names_from_the_eds():
+    eds = od.find_eds()
+    if eds is None:
+        pytest.skip("docs/canopen/stilldeck.eds not generated yet")
+    d = od.load_od(eds, 1)
+    idx, sub, var = od.resolve("Statusword", d)
+    assert (idx, sub) == (0x6041, 0) and od.type_for(var, None) == "u16"
+    with pytest.raises(BadArgument, match="no object named"):
+        od.resolve("Statuswort", d)
+
+
+def test_mru_frame_round_trip_and_saturation():
+    data = mru.encode(0.0123, -0.0201, 0.00005, 300)
+    h, r, p, cnt, ok = decode_mru(data)
+    assert (round(h, 5), round(r, 5), round(p, 5), cnt, ok) == (0.0123, -0.0201, 0.00005, 300 & 0xFF, True)
+    assert decode_mru(mru.encode(0.5, 0, 0, 1))[4] is False      # 500 mm heave does not fit: invalid
+    with pytest.raises(ValueError):
+        decode_mru(b"\x00" * 4)
+
+
+class FakeDrives:
+    """Just enough CANopen to walk the master's set-up: SDO (expedited, with
+    an optional abort), NMT, RPDO1 controlword, TPDO1 on SYNC."""
+
+    def __init__(self, nodes, abort=None, silent=(), stuck_fault=()):
+        self.state = {n: "SWITCH ON DISABLED" for n in nodes}
+        self.prev = {n: 0 for n in nodes}
+        self.abort, self.silent, self.stuck = abort, set(silent), set(stuck_fault)
+        for n in self.stuck:
+            self.state[n] = "FAULT"
+        self.out = []
+        self.mru_counter = 0
+
+    def on(self, cid, data):
+        if cid == 0x080:
+            for n, s in self.state.items():
+                if n not in self.silent:
+                    self.out.append((0x180 + n, struct.pack("<Hi", _SW[s], 0)))
+            self.mru_counter += 1
+            self.out.append((0x1B0, mru.encode(0, 0, 0, self.mru_counter)))
+        elif 0x601 <= cid <= 0x67F and cid - 0x600 in self.state and cid - 0x600 not in self.silent:
+            n = cid - 0x600
+            idx, sub = struct.unpack_from("<HB", data, 1)
+            if self.abort and self.abort[0] == idx:
+                self.out.append((0x580 + n, struct.pack("<BHBI", 0x80, idx, sub, self.abort[1])))
+            else:
+                self.out.append((0x580 + n, bytes([0x60]) + data[1:4] + b"\0" * 4))
+        elif 0x201 <= cid <= 0x27F and cid - 0x200 in self.state:
+            n = cid - 0x200
+            cw = struct.unpack("<H", data)[0]
+            if n not in self.stuck:
+                self.state[n] = _apply(self.state[n], cw, self.prev[n])
+            self.prev[n] = cw
+
+
+def _run(fake, t_end=3.0, **kw):
+    m = CompensationMaster(None, nodes=tuple(fake.state), duration_s=0.2, ramp_s=0.1, settle_s=0.05, **kw)
+    m.send = lambda cid, data: fake.on(cid, bytes(data))
+    t = 0.0
+    while t < t_end and not m.done:
+        m.poll(t)
+        for cid, data in fake.out:
+            m.on_frame(cid, data, t + 1e-4)
+        fake.out.clear()
+        t += 0.001
+    return m
+
+
+def test_master_full_cycle_with_fake():
+    m = _run(FakeDrives((1, 2)))
+    assert m.state == "done" and m.error is None and m.cycles > 40
+
+
+def test_master_reports_sdo_abort_with_meaning():
+    m = _run(FakeDrives((1, 2), abort=(0x60C2, 0x06090030)))
+    assert m.state == "fault" and m.error.kind == "sdo-abort"
+    assert "0x60C2" in str(m.error) and "0x06090030" in str(m.error) and "invalid value" in str(m.error)
+
+
+def test_master_names_the_silent_node():
+    m = _run(FakeDrives((1, 2, 3), silent=(2,)))
+    assert m.error.kind == "no-node" and "no answer from node(s) 2" in str(m.error)
+
+
+def test_master_node_stuck_in_fault():
+    m = _run(FakeDrives((1, 2), stuck_fault=(2,)))
+    assert m.error.kind == "fault" and "node 2" in str(m.error)
+
+
+def test_master_rejects_bad_cycle():
+    with pytest.raises(ValueError, match="cycle"):
+        CompensationMaster(None, cycle_s=0.5)
