@@ -9,6 +9,11 @@ Runs on the host after the guest has powered off (no 30x slowdown here):
         decodes every frame the DBC describes with cantools; fails unless the
         log shows boot-up, heartbeat, SYNC and PDO frames of the expected
         nodes and every DBC-described frame decodes.
+    check_guest.py hil OUTDIR [--nodes 1-6] [--move-node 1] [--move-mm 2]
+        The host tool's answers recorded in the guest (scan.json, sdo.json,
+        nmt/state/batch/move/position .json): six drives found with their
+        identity, the SDO read agrees with the scan, the CiA 402 state
+        machine reached Operation Enabled, the CSP move got there.
     check_guest.py pytest JUNIT_XML
         The project's socketcan tests ran in the guest: at least one test,
         none failed, none skipped (a skip there means vcan0 did not work).
@@ -74,6 +79,117 @@ def cmd_pytest(args):
         print("check_guest: FAIL:", b)
     print(f"check_guest: {ran} socketcan pytest(s) ran in the guest, {ran - len(bad)} passed")
     return 1 if bad else 0
+
+
+def _loader(outdir):
+    """get(name) -> (exit status, parsed stdout) of a host-tool command the
+    guest ran: NAME.json/NAME.rc (own process) or a record of batch.json."""
+    import os
+
+    try:
+        with open(os.path.join(outdir, "batch.json")) as f:
+            batch = {r["name"]: r for r in json.load(f)}
+    except (OSError, ValueError, KeyError, TypeError):
+        batch = {}
+
+    def get(name):
+        if name in batch:
+            return batch[name].get("rc"), batch[name].get("out")
+        try:
+            with open(os.path.join(outdir, name + ".rc")) as f:
+                rc = int(f.read().strip() or 1)
+            with open(os.path.join(outdir, name + ".json")) as f:
+                text = f.read()
+            return rc, (json.loads(text) if text.strip() else None)
+        except (OSError, ValueError):
+            return None, None
+    return get
+
+
+def cmd_hil(args):
+    nodes = parse_nodes(args.nodes)
+    n, target_um = args.move_node, int(round(args.move_mm * 1000))
+    problems, facts = [], []
+    _get = _loader(args.outdir)
+
+    rc, scan = _get("scan")
+    found = {d.get("node"): d for d in (scan or {}).get("nodes", [])} if isinstance(scan, dict) else {}
+    if rc != 0 or not found:
+        problems.append(f"stilldeck scan failed (exit {rc})")
+    missing = [x for x in nodes if x not in found]
+    if found and missing:
+        problems.append(f"stilldeck scan did not find node(s) {missing}")
+    drives = [found[x] for x in nodes if x in found]
+    if drives:
+        products = {d.get("product") for d in drives}
+        serials = [d.get("serial") for d in drives]
+        if len(products) != 1:
+            problems.append(f"the drives report different product codes {products}")
+        if len(set(serials)) != len(serials):
+            problems.append(f"the drives' serial numbers are not distinct: {serials}")
+        facts.append(f"scan: {len(found)} nodes {sorted(found)}; drives product {products.pop()}")
+
+    rc, sdo = _get("sdo")
+    if rc != 0 or not isinstance(sdo, dict) or sdo.get("index") != 0x1018 or sdo.get("subindex") != 4:
+        problems.append(f"stilldeck sdo read 1 0x1018:4 failed (exit {rc}: {sdo})")
+    elif 1 in found:
+        want = int(str(found[1].get("serial")), 0)
+        if sdo.get("value") != want:
+            problems.append(f"SDO 0x1018:4 of node 1 = {sdo.get('value'):#x}, scan said {want:#x}")
+        else:
+            facts.append(f"sdo read 1 0x1018:4 = {want:#010x} (as the scan)")
+
+    rc, nmt = _get("nmt")
+    if rc != 0:
+        problems.append(f"stilldeck nmt start failed (exit {rc})")
+
+    rc, st = _get("state")
+    if rc != 0 or not isinstance(st, dict) or st.get("to") != "OPERATION ENABLED":
+        problems.append(f"stilldeck state {n} enabled did not reach OPERATION ENABLED (exit {rc}: {st})")
+    else:
+        facts.append(f"state: node {n} {st.get('from')} -> {st.get('to')} (statusword {st.get('statusword'):#06x})")
+
+    for x in nodes:
+        rc, out = _get(f"hb{x}")
+        if rc != 0:
+            problems.append(f"stilldeck sdo write {x} 0x1017:0 100 failed (exit {rc}: {out})")
+        if x != n:
+            rc, out = _get(f"enable{x}")
+            if rc != 0 or not isinstance(out, dict) or out.get("to") != "OPERATION ENABLED":
+                problems.append(f"stilldeck state {x} enabled failed (exit {rc}: {out})")
+
+    rc, mv = _get("move")
+    if rc != 0 or not isinstance(mv, dict):
+        problems.append(f"stilldeck move {n} failed (exit {rc}: {mv})")
+    else:
+        dist = target_um - mv.get("start_um", 0)
+        got = mv.get("actual_um", 0) - mv.get("start_um", 0)
+        facts.append(f"move: node {n} {mv.get('start_um')} -> {mv.get('actual_um')} um at the end of "
+                     f"the command (target {mv.get('target_um')})")
+        if mv.get("target_um") != target_um:
+            problems.append(f"move target {mv.get('target_um')} um, wanted {target_um}")
+        # the command reads back right after its last frame; the emulator
+        # lags the wall clock in the guest, so demand most of the way here
+        if dist and got / dist < 0.5:
+            problems.append(f"the leg moved {got} um of {dist} um during the move")
+
+    rc, pos = _get("position")
+    if rc != 0 or not isinstance(pos, dict) or pos.get("index") != 0x6064:
+        problems.append(f"stilldeck sdo read {n} 0x6064:0 failed (exit {rc}: {pos})")
+    else:
+        err = pos.get("value", 0) - target_um
+        facts.append(f"position actual after the move: {pos.get('value')} um (error {err:+d} um)")
+        tol = max(50, abs(target_um) // 10)
+        if abs(err) > tol:
+            problems.append(f"leg {n} settled at {pos.get('value')} um, target {target_um} um (tolerance {tol} um)")
+
+    for f_ in facts:
+        print("  " + f_)
+    for p in problems:
+        print("check_guest: FAIL:", p)
+    print(f"check_guest: host tool over vcan0: " + ("all checks passed" if not problems
+                                                      else f"{len(problems)} problem(s)"))
+    return 1 if problems else 0
 
 
 def classify(m):
@@ -176,8 +292,14 @@ def cmd_canopen(args):
             json.dump(summary, f, indent=1)
     print(f"check_guest: {args.log}: {len(frames)} frames over {summary['span_s']} s")
     print("  by type: " + ", ".join(f"{k} {v}" for k, v in summary["by_type"].items()))
+    silent = 0
     for n, c in summary["by_node"].items():
+        if set(c) <= {"SDO rx"}:   # requests to node-IDs nobody answers (a scan probes them all)
+            silent += 1
+            continue
         print(f"  node {n}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
+    if silent:
+        print(f"  SDO requests to {silent} other node-IDs that sent nothing (scan probes)")
     print(f"  decoded with the DBC: {summary['dbc_decoded_total']} frames ("
           + ", ".join(f"{k} {v}" for k, v in summary["dbc_decoded"].items()) + ")")
     for p in problems:
@@ -197,11 +319,16 @@ def main(argv=None):
     c.add_argument("--nodes", default="1-6", help="drive node-IDs that must boot and beat (default 1-6)")
     c.add_argument("--mru", default="0x30", help="motion reference unit node-ID (default 0x30)")
     c.add_argument("--json", help="write the counts as JSON here")
+    h = sub.add_parser("hil", help="the host tool's answers over vcan0")
+    h.add_argument("outdir")
+    h.add_argument("--nodes", default="1-6")
+    h.add_argument("--move-node", type=int, default=1)
+    h.add_argument("--move-mm", type=float, default=2.0)
     p = sub.add_parser("pytest", help="the in-guest socketcan pytests passed, none skipped")
     p.add_argument("junit")
     args = ap.parse_args(argv)
     try:
-        return {"frames": cmd_frames, "canopen": cmd_canopen, "pytest": cmd_pytest}[args.cmd](args)
+        return {"frames": cmd_frames, "canopen": cmd_canopen, "pytest": cmd_pytest, "hil": cmd_hil}[args.cmd](args)
     except (OSError, ValueError, KeyError) as e:
         print(f"check_guest: error: {e}", file=sys.stderr)
         return 2

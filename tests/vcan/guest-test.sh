@@ -3,7 +3,12 @@
 # files, vcan0 up; started by init.sh through run-guest.sh). Everything it
 # records goes to $VCAN_OUT, which the host checks afterwards (check_guest.py).
 #
-# Stage 1: python-can socketcan send/receive on vcan0, recorded by candump -l.
+# Stage 1: python-can socketcan send/receive on vcan0, recorded by candump -l;
+#          the project's socketcan pytests.
+# Stage 2: the HIL check: stilldeck-emu serve (six drives + MRU) on vcan0,
+#          candump -l recording, and the stilldeck host tool against it:
+#          scan, sdo read (identity), nmt start, CiA 402 to Operation Enabled,
+#          a short CSP move.
 set -uo pipefail
 cd "$VCAN_ROOT"
 OUT=$VCAN_OUT
@@ -54,6 +59,68 @@ if [ ${#files[@]} -gt 0 ]; then
       --junitxml="$OUT/pytest-socketcan.xml" "${files[@]}" || fail=1
 else
   echo "guest: no socketcan tests in tests/py"
+fi
+
+# ---- stage 2: HIL over vcan0 --------------------------------------------
+# Every host-tool command gets a generous SDO timeout: the emulator runs
+# slower than real time in the guest (it reports its lag in serve.json).
+ST="stilldeck -i socketcan -c $CH --timeout 5 --json"
+run() {  # run NAME CMD...: stdout (JSON) to $OUT/NAME.json, stderr shown; status kept
+  local t0=$SECONDS rc
+  "${@:2}" > "$OUT/$1.json"; rc=$?
+  echo "guest: $1: exit $rc ($((SECONDS - t0)) s): $(head -c 300 "$OUT/$1.json")"
+  echo "$rc" > "$OUT/$1.rc"
+  return $rc
+}
+SERVE_PID=
+serve_stop() {
+  [ -n "$SERVE_PID" ] || return 0
+  kill -INT "$SERVE_PID" 2>/dev/null
+  for ((i = 0; i < 100; i++)); do kill -0 "$SERVE_PID" 2>/dev/null || break; sleep 0.2; done
+  kill -KILL "$SERVE_PID" 2>/dev/null
+  wait "$SERVE_PID"; echo "guest: serve exited $?"
+  SERVE_PID=
+}
+
+if command -v stilldeck-emu >/dev/null && command -v stilldeck >/dev/null; then
+  step "stage 2: stilldeck-emu serve on $CH"
+  candump_start stage2 || fail=1
+  # --duration is only a backstop: the script stops it with SIGINT
+  stilldeck-emu serve --interface socketcan --channel "$CH" --nodes 1-6 --duration 120 \
+      > "$OUT/serve.json" 2> "$OUT/serve.err" &
+  SERVE_PID=$!
+  ready=0
+  for ((i = 0; i < 600; i++)); do   # up to 60 s for the emulator's imports and set-up
+    [[ $(<"$OUT/serve.err") == *"Ctrl-C stops"* ]] 2>/dev/null && { ready=1; break; }
+    kill -0 "$SERVE_PID" 2>/dev/null || break
+    sleep 0.1
+  done
+  if [ $ready = 1 ]; then
+    step "serve ready"
+    run scan $ST scan --time 2 || fail=1
+    # The rest in one interpreter through stilldeck's own CLI entry point
+    # (stilldeck.cli.main, what the console script calls): each Python start
+    # costs 5-15 s in here. Heartbeat producers go on (0x1017 defaults to
+    # 0 = off); legs 2-6 are enabled too because the holding brakes release
+    # only when all six power stages are on, and only then does a leg move.
+    # The move uses a 20 ms cycle so the emulator, slower than real time in
+    # here, keeps up with the targets.
+    batch=(@sdo sdo read 1 0x1018:4 :: @nmt nmt start :: @state state 1 enabled ::)
+    for n in 1 2 3 4 5 6; do batch+=("@hb$n" sdo write "$n" 0x1017:0 100 ::); done
+    for n in 2 3 4 5 6; do batch+=("@enable$n" state "$n" enabled ::); done
+    batch+=(@move move 1 2 --speed 20 --cycle-ms 20 :: @position sdo read 1 0x6064:0)
+    step "stilldeck sdo read / nmt / state / move"
+    python tests/vcan/guest_batch.py "$OUT/batch.json" -i socketcan -c "$CH" --timeout 5 --json \
+        -- "${batch[@]}" || fail=1
+  else
+    echo "guest: FAIL: stilldeck-emu serve did not come up:"; sed 's/^/  /' "$OUT/serve.err" | tail -20
+    fail=1
+  fi
+  serve_stop
+  tail -n 3 "$OUT/serve.err" | sed 's/^/  serve: /'
+  candump_stop stage2 || fail=1
+else
+  echo "guest: FAIL: stage 2 not run: stilldeck-emu / stilldeck not installed in .venv"; fail=1
 fi
 
 step "done (fail=$fail)"

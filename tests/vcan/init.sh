@@ -75,13 +75,30 @@ chroot /host ip link add dev vcan0 type vcan || { say "ip link add vcan0 failed"
 chroot /host ip link set up vcan0 || { say "ip link set up vcan0 failed"; finish 95; }
 say "vcan0 up; running $SCRIPT (timeout ${TMO}s)"
 
-set -o pipefail
-timeout -s KILL "$TMO" chroot /host /usr/bin/env -i \
+# The script runs in the background with its output in guest.log, which
+# tail -f copies to the console; a watchdog kills it (and everything it
+# started: candump, the emulator) after $TMO s, so nothing can keep the
+# guest up. A pipe into tee would hang as long as any child held it open.
+LOG="/host$OUT/guest.log"
+: > "$LOG"
+chroot /host /usr/bin/env -i \
     HOME=/tmp TMPDIR=/tmp LANG=C.UTF-8 TERM=dumb PYTHONDONTWRITEBYTECODE=1 \
     PATH="$ROOT/.venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin" \
     VCAN_ROOT="$ROOT" VCAN_OUT="$OUT" \
-    /bin/sh -c 'cd "$VCAN_ROOT" && exec /bin/bash "$0"' "$ROOT/$SCRIPT" 2>&1 \
-  | tee "/host$OUT/guest.log"
+    /bin/sh -c 'cd "$VCAN_ROOT" && exec /bin/bash "$0"' "$ROOT/$SCRIPT" > "$LOG" 2>&1 < /dev/null &
+spid=$!
+tail -f "$LOG" &
+tpid=$!
+( sleep "$TMO"; echo "vcan-init: script still running after ${TMO}s: killing it" > /dev/console
+  kill -KILL "$spid" ) &
+wpid=$!
+wait "$spid"
 rc=$?
+kill "$wpid" 2>/dev/null
+sleep 0.3                      # let tail print the last lines
+kill "$tpid" 2>/dev/null
 [ "$rc" = 137 ] && say "script killed after ${TMO}s"
+# whatever the script left running (PID 1 survives kill -1)
+kill -TERM -1 2>/dev/null; sleep 0.2; kill -KILL -1 2>/dev/null
+sync
 finish "$rc"

@@ -4,11 +4,11 @@
 #
 #   make test-vcan                    fetch + build initramfs (cached) + boot + checks
 #   STILLDECK_SKIP_VCAN=1 make test   local runs only: skips it, loudly (refused when CI=true)
-#   VCAN_TIMEOUT=150                  seconds the in-guest script may run (QEMU gets +60 s)
+#   VCAN_TIMEOUT=300                  seconds the in-guest script may run (QEMU gets +60 s)
 
 VCAN_DIR     := $(BUILD)/vcan
 VCAN_OUT     := $(VCAN_DIR)/out
-VCAN_TIMEOUT ?= 150
+VCAN_TIMEOUT ?= 300
 VCAN_DBC     := docs/canopen/stilldeck.dbc
 
 TEST_LATE_TARGETS += test-vcan
@@ -40,6 +40,9 @@ test-vcan: $(STAMP_VENV)
 	$(PY) tests/vcan/check_guest.py frames $(VCAN_OUT)/stage1.log $(VCAN_OUT)/stage1_sent.json || exit 1; \
 	if [ -f $(VCAN_OUT)/pytest-socketcan.xml ]; then $(PY) tests/vcan/check_guest.py pytest $(VCAN_OUT)/pytest-socketcan.xml || exit 1; \
 	else echo "test-vcan: note: no socketcan pytests in tests/py to run in the guest"; fi; \
+	$(PY) tests/vcan/check_guest.py canopen $(VCAN_OUT)/stage2.log $(VCAN_DBC) --nodes 1-6 --mru 0x30 \
+	    --json $(VCAN_OUT)/stage2-summary.json || exit 1; \
+	$(PY) tests/vcan/check_guest.py hil $(VCAN_OUT) --nodes 1-6 --move-node 1 --move-mm 2 || exit 1; \
 	echo "test-vcan: passed in $$(( $$(date +%s) - t0 )) s (guest $$(cat $(VCAN_OUT)/wall_s) s incl. boot)"
 
 vcan-clean:

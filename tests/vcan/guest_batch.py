@@ -1,0 +1,70 @@
+"""Run several `stilldeck` commands in one interpreter (inside the vcan guest).
+
+Every Python start costs seconds in the guest (~30x slower than the host),
+so the auxiliary set-up steps of the HIL check (heartbeat times, enabling the
+legs the test does not move) go through the host tool's own CLI entry point
+``stilldeck.cli.main`` in one process instead of one `stilldeck` per step.
+
+    python guest_batch.py OUT_JSON BUS_ARGS... -- CMD... [:: CMD...]...
+
+BUS_ARGS (e.g. ``-i socketcan -c vcan0 --timeout 5 --json``) are put in front
+of every command. A command may start with ``@NAME`` to name its record.
+OUT_JSON gets one record per command: name, argv, exit status, stdout
+(parsed as JSON when it is), seconds taken. Every command runs even if an
+earlier one failed; exit status: the highest of the commands'.
+"""
+import contextlib
+import io
+import json
+import sys
+import time
+
+
+def main(argv):
+    if len(argv) < 3 or "--" not in argv:
+        print(__doc__.strip(), file=sys.stderr)
+        return 2
+    out_json = argv[0]
+    cut = argv.index("--")
+    bus, rest = argv[1:cut], argv[cut + 1:]
+    cmds, cur = [], []
+    for a in rest:
+        if a == "::":
+            cmds.append(cur)
+            cur = []
+        else:
+            cur.append(a)
+    cmds.append(cur)
+    cmds = [c for c in cmds if c]
+
+    from stilldeck.cli import main as stilldeck_main
+
+    records, worst = [], 0
+    for i, cmd in enumerate(cmds):
+        name = cmd[0][1:] if cmd[0].startswith("@") else f"cmd{i}"
+        cmd = cmd[1:] if cmd[0].startswith("@") else cmd
+        buf = io.StringIO()
+        t0 = time.monotonic()
+        with contextlib.redirect_stdout(buf):
+            try:
+                rc = stilldeck_main(bus + cmd)
+            except SystemExit as e:  # argparse errors exit
+                rc = e.code if isinstance(e.code, int) else 1
+        rc = rc or 0
+        text = buf.getvalue()
+        try:
+            parsed = json.loads(text)
+        except ValueError:
+            parsed = text
+        records.append({"name": name, "argv": ["stilldeck"] + bus + cmd, "rc": rc, "out": parsed,
+                        "seconds": round(time.monotonic() - t0, 2)})
+        print(f"guest_batch: stilldeck {' '.join(cmd)}: exit {rc} ({records[-1]['seconds']} s) "
+              f"{text.strip()[:160]}", flush=True)
+        worst = max(worst, rc)
+    with open(out_json, "w") as f:
+        json.dump(records, f, indent=1)
+    return worst
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
