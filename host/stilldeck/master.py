@@ -30,6 +30,7 @@ What it does (CiA 301 / CiA 402 master):
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import struct
@@ -190,6 +191,9 @@ class CompensationMaster:
         self._t_ramp = None
         self._mru_t = None
         self._mru_counter = None
+        self._mru_last_rx = None
+        self._mru_k = 0
+        self._mru_offsets = collections.deque(maxlen=200)
         self._mru_lost = 0
         self.mru_frames = 0
         self.cycles = 0
@@ -216,19 +220,23 @@ class CompensationMaster:
                 h, r, p, cnt, valid = decode_mru(data)
             except ValueError:
                 return
-            t_meas = t - self.mru_latency_s
-            if self._mru_counter is not None and self._mru_t is not None:
+            t_arr = t - self.mru_latency_s
+            if self._mru_counter is None or t_arr - (self._mru_last_rx or t_arr) > 1.0:
+                self._mru_k, self._mru_offsets = 0, collections.deque(maxlen=200)
+            else:
                 steps = (cnt - self._mru_counter) & 0xFF
                 if steps == 0:
                     return            # repeated frame
                 self._mru_lost += steps - 1
-                # sample clock from the counter at the nominal rate; re-anchor
-                # when the arrival time disagrees by more than a period/2
-                t_nom = self._mru_t + steps * self.mru_period_s
-                if abs(t_nom - t_meas) < 0.5 * self.mru_period_s:
-                    t_meas = t_nom
-                # never backwards (a burst after a late frame): at least half a period on
-                t_meas = max(t_meas, self._mru_t + 0.5 * steps * self.mru_period_s)
+                self._mru_k += steps
+            self._mru_last_rx = t_arr
+            # the sample clock: index x period plus the smallest arrival offset
+            # of the last second (the least-delayed frames show when the MRU
+            # samples; transport jitter only ever adds delay)
+            self._mru_offsets.append(t_arr - self._mru_k * self.mru_period_s)
+            t_meas = self._mru_k * self.mru_period_s + min(self._mru_offsets)
+            if self._mru_t is not None:
+                t_meas = max(t_meas, self._mru_t + 1e-6)
             self._mru_counter = cnt
             if valid:
                 self._mru_t = t_meas
