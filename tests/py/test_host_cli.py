@@ -44,7 +44,7 @@ def served():
     """stilldeck-emu serve with node 1 on the bus (legs 2-6 held by direct calls)."""
     port = 44000 + random.randrange(3000)
     proc = subprocess.Popen([PY, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port", str(port),
-                             "--nodes", "1", "--duration", "100", "--quiet"],
+                             "--nodes", "1", "--duration", "100", "--quiet", "--scenario", "irregular"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     time.sleep(1.5)
     if proc.poll() is not None:
@@ -175,7 +175,8 @@ def test_state_mode_move_monitor_and_fault_cycle(served, tmp_path):
     sd("state", "1", "disabled", port=port, check=0)
     sd("sdo", "write", "1", "Following error window", "1", port=port, check=0)
     sd("sdo", "write", "1", "0x6066", "1", "--type", "u16", port=port, check=0)
-    sd("state", "1", "enabled", port=port, check=0)
+    p = sd("state", "1", "enabled", port=port)     # a 1 um window may trip at once
+    assert p.returncode in (0, 5), p.stderr
     p = sd("move", "1", "-30", "--speed", "200", port=port, check=5)
     assert "following error" in p.stderr
     p = sd("--json", "faults", "1", port=port, check=0)
