@@ -100,3 +100,16 @@ def test_compare_writes_results(tmp_path):
         assert "| %s | heave [mm] |" % case in text
         assert (tmp_path / "results" / ("predictive_%s_deviation.png" % case)).stat().st_size > 1000
     assert "0.1123" in text      # the paper's irregular BP-PID heave figure beside ours
+
+
+@needs_libs
+def test_bench_prints_one_json_line():
+    p = subprocess.run([sys.executable, "-m", "stilldeck_emu.bench", "--duration", "0.5"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.strip().splitlines()
+    assert len(lines) == 1
+    d = json.loads(lines[0])
+    assert d["realtime_factor"] > 0 and d["cpu_realtime_factor"] > 0
+    assert set(d["by_scenario"]) == {"regular", "irregular"}
+    assert d["current_loop_hz"] == 20000 and d["legs"] == 6
