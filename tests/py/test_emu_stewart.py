@@ -136,3 +136,25 @@ def test_rigid_platform_follows_base_with_holding_torque():
         legs, _ = dyn.step(b, tau, dt, base_end=be)
     assert np.allclose(legs, 0.426, atol=2e-6)
     assert dyn.pose[2] - stewart.HOME_HEIGHT_M == pytest.approx(0.02 * math.sin(w * 2000 * dt), abs=5e-6)
+
+
+def test_coupled_dynamics_conserve_energy():
+    """No gravity, no torque, fixed base: platform plus motor-shaft kinetic energy is
+    conserved (checks the coupled equations and the velocity term c)."""
+    dyn = PlatformDynamics(stewart.PlatformParams(gravity_mps2=0.0))
+    base = BaseState()
+    dyn.twist = np.array([0.02, -0.01, 0.05, 0.15, -0.1, 0.2])
+
+    def energy():
+        rt = stewart.rotation(*dyn.pose[3:])
+        iw = rt @ dyn.inertia_body @ rt.T
+        v, w = dyn.twist[:3], dyn.twist[3:]
+        _, ld, _, _, _ = dyn.legs(base)
+        return (0.5 * dyn.p.mass_total * v @ v + 0.5 * w @ iw @ w
+                + 0.5 * dyn.j_motor * np.sum((ld / dyn.k) ** 2))
+
+    e0 = energy()
+    for _ in range(4000):
+        dyn.step(base, np.zeros(6), 5e-5)
+    assert np.linalg.norm(dyn.pose[:3] - [0, 0, stewart.HOME_HEIGHT_M]) > 1e-3     # it moved
+    assert energy() == pytest.approx(e0, rel=1e-4)     # without the c term: 2 % off
