@@ -520,6 +520,7 @@ class CanBus:
         self._win_start = self.now
         self._win_busy = 0.0
         self.max_window_load = 0.0
+        self.last_window_load = 0.0
 
     def _account_busy(self, t0: float, t1: float):
         self.busy_s += t1 - t0
@@ -529,7 +530,8 @@ class CanBus:
             if t0 < w_end:
                 self._win_busy += w_end - t0
                 t0 = w_end
-            self.max_window_load = max(self.max_window_load, self._win_busy / self.load_window_s)
+            self.last_window_load = self._win_busy / self.load_window_s
+            self.max_window_load = max(self.max_window_load, self.last_window_load)
             self._win_start, self._win_busy = w_end, 0.0
         self._win_busy += t1 - max(t0, self._win_start)
 

@@ -193,8 +193,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
                      "rms_pitch_deg": _r(rms[2], 5), "uncomp_heave_mm": _r(rms[3], 3),
                      "uncomp_roll_deg": _r(rms[4], 4), "uncomp_pitch_deg": _r(rms[5], 4),
                      "enabled_fraction": round(enabled_n / max(chunks_in_window, 1), 3),
-                     "lag_ms": round(1e3 * (pacer.wall() - t), 2), "bus_load": round(bus._win_busy and
-                                                                                     bus.max_window_load, 3)}
+                     "lag_ms": round(1e3 * (pacer.wall() - t), 2), "bus_load": round(bus.last_window_load, 3)}
                 windows.append(w)
                 if not quiet and acc_n == 0:
                     print(f"t={t:7.1f}s brakes on (drives not all enabled), lag {w['lag_ms']:.1f} ms",

@@ -49,9 +49,10 @@ def test_virtual_round_trip_and_ordering():
         got = []
         while (m := tool.recv(0.1)) is not None:
             got.append(m)
-        # the gateway forwards every emulated delivery (the tool's own
-        # requests included, as a real bus shows them to a sniffer): keep the answers
+        # what the tool sent came in through the gateway's own node, so only
+        # the other nodes' frames (here: the answers) go back out
         answers = [m for m in got if m.arbitration_id >= 0x680]
+        assert len(answers) == len(got)
         assert [m.arbitration_id for m in answers] == [m.arbitration_id + 0x80 for m in sent]
         assert [bytes(m.data) for m in answers] == [bytes(m.data) for m in sent]
         assert g.stats()["from_outside"] == len(sent)

@@ -176,3 +176,25 @@ def test_master_node_stuck_in_fault():
 def test_master_rejects_bad_cycle():
     with pytest.raises(ValueError, match="cycle"):
         CompensationMaster(None, cycle_s=0.5)
+
+
+def test_mru_and_rpdo_frames_match_the_dbc():
+    """The frames the emulated MRU and the master build decode with the
+    generated DBC (docs/canopen/stilldeck.dbc) to the values put in."""
+    import os
+    import cantools
+    path = os.path.join(os.path.dirname(od.DEFAULT_EDS), "stilldeck.dbc")
+    if not os.path.isfile(path):
+        pytest.skip("docs/canopen/stilldeck.dbc not generated yet")
+    db = cantools.database.load_file(path)
+    msg = db.get_message_by_frame_id(0x1B0)
+    vals = msg.decode(mru.encode(0.01234, -0.0201, 0.00301, 77))
+    scale = {"mru_heave": 1e-5, "mru_roll": 1e-5, "mru_pitch": 1e-5}
+    got = {k: float(v) for k, v in vals.items()}
+    # the DBC may scale to physical units (mm, mrad, ...) or keep raw counts
+    sig = {s.name: s for s in msg.signals}
+    raw = {k: (got[k] - sig[k].offset) / sig[k].scale for k in scale}
+    assert [round(raw[k]) for k in ("mru_heave", "mru_roll", "mru_pitch")] == [1234, -2010, 301]
+    assert got["mru_counter"] == 77 and got["mru_status"] == 1
+    rp = db.get_message_by_frame_id(0x303).decode(struct.pack("<ii", -12345, 6789))
+    assert (rp["target_position_3"], rp["velocity_offset_3"]) == (-12345, 6789)
