@@ -130,6 +130,11 @@ def cmd_run(args):
         d = _can_cli.run_via_can(args)
         _print_run(d, args.json)
         return 0
+    if args.out:                        # fail before the run, not after it
+        try:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise CliError("cannot use --out %s: %s" % (args.out, e.strerror or e)) from None
     res = run_direct(args)
     _warn_faults(res)
     d = res.to_json()

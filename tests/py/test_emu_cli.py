@@ -42,6 +42,7 @@ needs_libs = pytest.mark.skipif(not _libs_ok(), reason="kernel/firmware library 
     (["ik", "--pose", "a,b,c,d,e,f"], "not a number"),
     (["ik", "--pose", "0,0,inf,0,0,0"], "finite"),
     (["compare", "--duration", "0"], "positive"),
+    (["run", "--scenario", "regular", "--controller", "pid", "--out", "/dev/null/x"], "cannot use --out"),
 ])
 def test_bad_input_clear_message_nonzero_exit(args, needle):
     p = _run(*args)
