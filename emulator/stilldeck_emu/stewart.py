@@ -20,6 +20,8 @@ Stable API (the host tool's compensation master imports it):
         inertial neutral while the base (deck) is displaced by heave, roll,
         pitch (vectorised).
     compensating_leg_lengths(heave_m, roll_rad, pitch_rad) -> leg lengths [m]
+    compensating_legs_and_rates(h, r, p, h_dot, r_dot, p_dot) -> (lengths, rates)
+        scalar fast path (two 6-lists, m and m/s) for a setpoint loop
     stroke_um(lengths) -> stroke from mid-stroke in um (the drive's unit)
     check_stroke(lengths) raises StrokeError when a leg leaves 326..526 mm.
 
