@@ -47,6 +47,16 @@ def _cycle(text):
     return v
 
 
+def _prob(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= v < 1.0:
+        raise argparse.ArgumentTypeError(f"probability 0..1, got {text!r}")
+    return v
+
+
 def _duration(text):
     try:
         v = float(text)
@@ -92,6 +102,10 @@ def add_via_can_option(parser):
                    help="run the compensation master (the host tool's) over the emulated CAN bus, in lockstep")
     g.add_argument("--bitrate", type=_bitrate, default=1_000_000, help="bus bit rate with --via-can (default 1000000)")
     g.add_argument("--cycle-ms", type=_cycle, default=5.0, help="SYNC/CSP cycle with --via-can (default 5 ms)")
+    g.add_argument("--can-loss", type=_prob, default=0.0, metavar="P",
+                   help="with --via-can: probability that a frame is lost (seeded)")
+    g.add_argument("--can-errors", type=_prob, default=0.0, metavar="P",
+                   help="with --via-can: probability that a frame is corrupted (error frame, retransmitted)")
 
 
 def run_via_can(args) -> dict:
@@ -103,7 +117,8 @@ def run_via_can(args) -> dict:
     lead_ms = 0.0 if getattr(args, "setpoints", "predictive") == "plain" else None
     res, summary = via_can.run(scen, args.controller, seed=args.seed, duration_s=args.duration,
                                sim_config=_sim_config(args), cycle_ms=getattr(args, "cycle_ms", 5.0),
-                               bitrate=getattr(args, "bitrate", 1_000_000), lead_ms=lead_ms)
+                               bitrate=getattr(args, "bitrate", 1_000_000), lead_ms=lead_ms,
+                               loss=getattr(args, "can_loss", 0.0), errors=getattr(args, "can_errors", 0.0))
     d = res.to_json()
     d["via_can"] = True
     d.update(summary)

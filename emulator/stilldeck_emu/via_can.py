@@ -117,7 +117,7 @@ class CanLoop:
 
     def __init__(self, scenario, *, seed=0, bitrate=1_000_000, cycle_ms=DEFAULT_CYCLE_MS, chunk_s=DEFAULT_CHUNK_S,
                  ramp_s=1.0, lead_ms=None, node_ids=(1, 2, 3, 4, 5, 6), fw=None, master_kw=None,
-                 preroll_s=PREROLL_S, realtime=False):
+                 preroll_s=PREROLL_S, realtime=False, loss=0.0, errors=0.0):
         from . import fw as fwmod
         from stilldeck.master import CompensationMaster, EstimatorAdapter
         self.fw = fw or fwmod.load()
@@ -127,6 +127,9 @@ class CanLoop:
         self.bus = CanBus(bitrate, "realtime" if realtime else "lockstep", seed=seed, load_window_s=0.1)
         self.bus.now = self.bus.free_at = self.bus.t_stats0 = -preroll_s
         self.bus.reset_stats()
+        # fault injection during the run (t >= 0): random lost frames and
+        # corrupted frames (error frame + retransmission), seeded
+        self.loss, self.errors = loss, errors
         self.nodes = FirmwareNodes(self.bus, self.fw, node_ids)
         self.master_port = self.bus.attach("master", self._master_rx, max_queue=256)
         self.mru_port = self.bus.attach("mru", self._mru_rx, max_queue=16)
@@ -191,6 +194,10 @@ class CanLoop:
                                f"(master state {self.master.state})")
         self.bus.advance_to(0.0)
         self.bus.reset_stats()       # bus load and latency over the run itself
+        if self.loss:
+            self.bus.inject.lose(self.loss)
+        if self.errors:
+            self.bus.inject.corrupt(self.errors)
         self.started = True
 
     def step(self, sim, t):
@@ -240,13 +247,13 @@ class CanLoop:
 
 
 def run(scenario, controller="pid", *, seed=0, duration_s=10.0, sim_config=None, cycle_ms=DEFAULT_CYCLE_MS,
-        chunk_s=DEFAULT_CHUNK_S, bitrate=1_000_000, lead_ms=None, progress=None, fw=None):
+        chunk_s=DEFAULT_CHUNK_S, bitrate=1_000_000, lead_ms=None, progress=None, fw=None, loss=0.0, errors=0.0):
     """One lockstep run over CAN; returns (RunResult, summary dict)."""
     from .sim import SimConfig, Simulation
     cfg = sim_config or SimConfig()
     cfg.chunk_s = chunk_s
     loop = CanLoop(scenario, seed=seed, bitrate=bitrate, cycle_ms=cycle_ms, chunk_s=chunk_s, ramp_s=cfg.ramp_s,
-                   lead_ms=lead_ms, fw=fw)
+                   lead_ms=lead_ms, fw=fw, loss=loss, errors=errors)
     sim = Simulation(scenario, controller, seed=seed, config=cfg, drive_factory=loop.nodes.drive_factory,
                      setpoint_source=loop, fw=loop.fw)
     res = sim.run(duration_s, progress=progress)

@@ -151,6 +151,7 @@ class _Wait:
 
 
 class CompensationMaster:
+    # states: init, setup, enable, ramp-in, run, ramp-out, settle, stopping, done, fault
     def __init__(self, send, *, nodes=(1, 2, 3, 4, 5, 6), cycle_s=0.004, lead_s=None, ramp_s=1.0,
                  settle_s=0.5, duration_s=None, predictor=None, mru_latency_s=130e-6, heartbeat_ms=100,
                  master_heartbeat_ms=100, consumer_timeout_ms=1000, sync_watchdog=False, tpdo2_every=4,
@@ -178,7 +179,7 @@ class CompensationMaster:
         self.tpdo2_every, self.sdo_timeout_s, self.mru_timeout_s = tpdo2_every, sdo_timeout_s, mru_timeout_s
         self.neutral_tolerance_um = neutral_tolerance_um
         self.log = log or (lambda msg: None)
-        self.state = "init"       # init, setup, enable, ramp-in, run, ramp-out, settle, done, fault
+        self.state = "init"       # init, setup, enable, ramp-in, run, ramp-out, settle, stopping, done, fault
         self.error: MasterError | None = None
         self.now = -math.inf
         self._gen = None
@@ -252,9 +253,14 @@ class CompensationMaster:
         elif fn == 0x180 and len(data) >= 6:
             st.statusword, st.position_um = struct.unpack_from("<Hi", data)
             st.t_tpdo = t
-            if st.statusword & 0x08 and self.state in ("ramp-in", "run", "ramp-out", "settle"):
-                self._fail("fault", f"node {node} in FAULT (statusword 0x{st.statusword:04X}"
-                           + (f", EMCY 0x{st.emcy[-1][0]:04X}" if st.emcy else "") + ")", node)
+            if self.state in ("ramp-in", "run", "ramp-out", "settle"):
+                codes = [e[0] for e in st.emcy if e[0]]
+                emcy = f", EMCY 0x{codes[-1]:04X}" if codes else ""
+                if st.statusword & 0x08:
+                    self._fail("fault", f"node {node} in FAULT (statusword 0x{st.statusword:04X}{emcy})", node)
+                elif st.state != "OPERATION ENABLED":
+                    self._fail("supervision", f"node {node} left OPERATION ENABLED: {st.state} "
+                               f"(statusword 0x{st.statusword:04X}{emcy})", node)
         elif fn == 0x280 and len(data) >= 6:
             st.velocity_um_s, st.torque_permille = struct.unpack_from("<ih", data)
         elif fn == 0x700 and len(data) >= 1:
@@ -455,6 +461,7 @@ class CompensationMaster:
         worst = max(abs(st.position_um or 0) for st in self.nodes.values())
         if worst > self.neutral_tolerance_um:
             self.log(f"warning: a leg is {worst} um from neutral after settling")
+        self.state = "stopping"
         for n in self.nodes:
             self.send(0x200 + n, struct.pack("<H", cia402.CW_SHUTDOWN))
         yield _Wait(lambda: all(st.state == "READY TO SWITCH ON" for st in self.nodes.values()), self.state_timeout_s,
@@ -478,11 +485,11 @@ class CompensationMaster:
         self.send(SYNC_COB, b"")
         self.cycles += 1
         nodes = list(self.nodes.values())
-        if self.state in ("setup", "enable", "settle", "done") or self.state == "init":
-            # hold: target = actual (enable) or neutral (settle)
+        if self.state in ("setup", "enable", "settle", "stopping", "done") or self.state == "init":
+            # hold: target = actual (enable) or neutral (settle, stopping)
             for i, st in enumerate(nodes):
-                tgt = 0 if self.state == "settle" else (st.position_um or 0)
-                if self.state in ("enable", "settle"):
+                tgt = 0 if self.state in ("settle", "stopping") else (st.position_um or 0)
+                if self.state in ("enable", "settle", "stopping"):
                     self._send_target(st.node, tgt, 0)
             return
         t_tgt = t_sync + self.lead_s

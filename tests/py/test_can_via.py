@@ -125,3 +125,36 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
     # how well serve kept real time is measured and printed (make hosttool-rt), not asserted
     print("serve pacing:", summary["pacer"], "cpu per sim s", summary["cpu_per_sim_s"], summary["scheduling"])
     print("residual windows:", [(w["t_s"], w["rms_heave_mm"], w["rms_roll_deg"]) for w in win])
+
+
+def test_lockstep_deterministic_and_robust_to_injected_faults(regular_runs):
+    import random as _random
+    from stilldeck_emu import scenarios, via_can
+    _, clean, _ = regular_runs
+    again, s_again = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=3.0, progress=False)
+    assert again.to_json()["rmse"] == clean["rmse"]                 # same seed, same numbers
+    rng = _random.Random(3)
+    res, s = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=3.0, progress=False,
+                         loss=lambda fr, who: fr.can_id != 0x080 and rng.random() < 0.01, errors=0.01)
+    d = res.to_json()
+    assert s["can"]["lost_frames"] > 30 and s["can"]["error_frames"] > 30
+    assert s["bus_load"] > s_again["bus_load"]                      # error frames + retransmissions
+    assert s["can"]["master"]["mru_lost"] > 0
+    for k in ("heave_mm", "roll_deg", "pitch_deg"):                 # 1 % loss barely shows
+        assert d["rmse"][k] < 1.5 * clean["rmse"][k] + 0.02, (k, d["rmse"][k], clean["rmse"][k])
+
+
+def test_lost_sync_trips_the_drives_sync_watchdog_and_the_master_says_so():
+    """One SYNC lost at ~1 s: a 10 ms gap trips the drives' 1.5-cycle SYNC
+    supervision (0x1006, set by the master in lockstep): quick stop, EMCY
+    0x8130; the master sees it in the next TPDO1 and stops with that reason."""
+    from stilldeck_emu import scenarios, via_can
+    n = {"sync": 0}
+
+    def lose_one_sync(fr, who):
+        if fr.can_id != 0x080:
+            return False
+        n["sync"] += 1
+        return n["sync"] == 200
+    with pytest.raises(RuntimeError, match="left OPERATION ENABLED: QUICK STOP ACTIVE.*EMCY 0x8130"):
+        via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=2.0, progress=False, loss=lose_one_sync)
