@@ -55,14 +55,14 @@ void sd_bppid_reset(sd_bppid_t *b)
         b->g_q16[l] = FM_Q16_ONE / 2;
         b->k_q16[l] = fm_mul_q16(b->scale_q16[l], b->g_q16[l]);
     }
-    sd_bppid_restart(b, 0);
+    sd_bppid_restart(b, 0, 0, 0);
 }
 
-void sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16)
+void sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16, int32_t e0_q16, int32_t d0_q16)
 {
-    b->e1_q16 = 0;
-    b->d_q16 = 0;
-    b->d1_q16 = 0;
+    b->e1_q16 = e0_q16;
+    b->d_q16 = d0_q16;
+    b->d1_q16 = d0_q16;
     b->y1_q16 = 0;
     b->u_q16 = u0_q16;
     b->primed = 0;
@@ -79,7 +79,9 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
 {
     int32_t umax = fm_clamp32(u_max_q16, 0, (int32_t)1 << 30);
     int32_t e = fm_clamp32(fm_sub_sat(r_q16, y_q16), -((int32_t)1 << 30), (int32_t)1 << 30);
-    if (!b->primed) { b->e1_q16 = e; b->y1_q16 = y_q16; b->primed = 1; }
+    /* e_{k-1} comes from restart(): priming it with e would drop Kp e of the first
+     * step for good (the incremental form never sees it again) */
+    if (!b->primed) { b->y1_q16 = y_q16; b->primed = 1; }
 
     /* forward pass (eqs. 26-35) */
     int32_t o1[SD_BP_NIN];
@@ -110,20 +112,23 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
     b->d1_q16 = b->d_q16;
     b->d_q16 = sd_dfilter_step(b->d_q16, de, b->fs_q8, b->beta_q16);
     int32_t dd = fm_sub_sat(b->d_q16, b->d1_q16);
-    int32_t et = fm_sat32(((int64_t)e * b->t_q32) >> 32);            /* T e, rad s Q16 */
-    int64_t du = (((int64_t)b->k_q16[0] * de) >> 16)
-               + (((int64_t)b->k_q16[1] * et) >> 16)
-               + (((int64_t)b->k_q16[2] * dd) >> 16);
+    int32_t et24 = fm_sat32(((int64_t)e * b->t_q32) >> 24);          /* T e, rad s Q24 */
+    /* Ki T e in Q32 as in pid.c (T e in Q16 would be a few LSB only) */
+    int64_t ki_t_e = ((((int64_t)b->k_q16[1] * e) >> 16) * (b->t_q32 >> 8)) >> 8;
+    /* one rounding for the sum: truncating each term would bias the running sum
+     * (the incremental form integrates its rounding errors) */
+    int64_t du = ((int64_t)b->k_q16[0] * de + ki_t_e + (int64_t)b->k_q16[2] * dd + 32768) >> 16;
     int32_t u = (int32_t)fm_clamp64((int64_t)b->u_q16 + du, -umax, umax);
 
     /* learning (eqs. 36-43) */
     if (b->learn) {
         int32_t s = sgn32(fm_sub_sat(y_q16, b->y1_q16)) * sgn32(fm_sub_sat(u, b->u_q16));
-        int32_t dudk[SD_BP_NOUT] = { de, et, dd };                      /* Q16 */
+        int32_t dudk[SD_BP_NOUT] = { de, et24, dd };                    /* Q16, Q24, Q16 */
+        static const unsigned dudk_sh[SD_BP_NOUT] = { 8, 16, 8 };       /* e * du/dK -> Q24 */
         int32_t d3[SD_BP_NOUT];
         for (int l = 0; l < SD_BP_NOUT; l++) {
             /* e/E_N * du/dK (Q16 * Q16 -> Q24 via >> 8), times scale/U_N (Q16), times g' (Q24) */
-            int32_t t = fm_sat32(((int64_t)e * dudk[l]) >> 8);
+            int32_t t = fm_sat32(((int64_t)e * dudk[l]) >> dudk_sh[l]);
             t = fm_sat32(((int64_t)t * b->scale_n_q16[l]) >> 16);
             t = fm_mul_q24(t, gp[l]);
             d3[l] = s * t;

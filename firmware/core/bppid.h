@@ -46,7 +46,7 @@ typedef struct sd_bppid {
     int32_t y1_q16;
     int32_t u_q16;                       /* u_{k-1} */
     uint32_t seed;
-    uint8_t primed;
+    uint8_t primed;                      /* y_{k-1} valid */
     uint8_t learn;                       /* 1 = update weights (default) */
 } sd_bppid_t;
 
@@ -54,8 +54,10 @@ void    sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16
                       uint32_t seed, uint32_t dt_us, uint32_t d_filter_us);
 /* Weights back to their seeded initial values, state cleared. */
 void    sd_bppid_reset(sd_bppid_t *b);
-/* Clears the PID state (u, e history) but keeps the learned weights. */
-void    sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16);
+/* Clears the PID state but keeps the learned weights; the incremental form
+ * continues from u0 with e_{k-1} = e0 and d_{k-1} = d0 (all 0 on enable, where
+ * the reference starts at the actual position; the PID's values on a switch). */
+void    sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16, int32_t e0_q16, int32_t d0_q16);
 /* One step: r, y in rad Q16; returns the speed reference in rad/s Q16. */
 int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max_q16);
 

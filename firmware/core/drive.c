@@ -178,7 +178,7 @@ static void reset_loops(sd_drive_t *d)
     sd_foc_reset(&d->foc);
     sd_speed_reset(&d->spd);
     sd_pid_reset(&d->pid);
-    sd_bppid_restart(&d->bp, 0);
+    sd_bppid_restart(&d->bp, 0, 0, 0);
     sd_prot_init(&d->prot);
     d->speed_ref_mrad_s = 0;
     d->iq_ref_ma = 0;
@@ -289,7 +289,7 @@ void sd_drive_quick_stop(sd_drive_t *d, uint32_t decel_um_s2)
         /* the position loop takes over from a reference at the actual position:
          * start it without stale history (no derivative kick) */
         sd_pid_reset(&d->pid);
-        sd_bppid_restart(&d->bp, 0);
+        sd_bppid_restart(&d->bp, 0, 0, 0);
     }
     sd_traj_quick_stop(&d->traj, decel_um_s2, d->mode == SD_MODE_VELOCITY);
 }
@@ -303,7 +303,7 @@ sd_err_t sd_drive_set_mode(sd_drive_t *d, sd_mode_t mode)
         d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
         sd_traj_hold(&d->traj, d->pos_act_um);
         sd_pid_reset(&d->pid);
-        sd_bppid_restart(&d->bp, 0);
+        sd_bppid_restart(&d->bp, 0, 0, 0);
     } else {
         d->traj.qs_active = 0;
     }
@@ -331,12 +331,16 @@ sd_err_t sd_drive_set_posctrl(sd_drive_t *d, sd_posctrl_t ctrl)
     if (ctrl != SD_POSCTRL_PID && ctrl != SD_POSCTRL_BPPID) return SD_ERR_PARAM;
     if ((uint8_t)ctrl == d->posctrl) return SD_OK;
     /* bumpless: the new controller starts from the present speed command */
-    int32_t u = (d->posctrl == SD_POSCTRL_BPPID) ? d->bp.u_q16 : d->pid.u_q16;
     if (ctrl == SD_POSCTRL_BPPID) {
-        sd_bppid_restart(&d->bp, u);
+        sd_bppid_restart(&d->bp, d->pid.u_q16, d->pid.e1_q16, d->pid.d_q16);
     } else {
+        /* PID integral := BP output minus the PID's own P and D terms */
+        int64_t pd = (((int64_t)d->pid.kp_q16 * d->bp.e1_q16) >> 16) + (((int64_t)d->pid.kd_q16 * d->bp.d_q16) >> 16);
         sd_pid_reset(&d->pid);
-        d->pid.integ_q32 = (int64_t)u * 65536;
+        d->pid.integ_q32 = ((int64_t)d->bp.u_q16 - pd) * 65536;
+        d->pid.e1_q16 = d->bp.e1_q16;
+        d->pid.d_q16 = d->bp.d_q16;
+        d->pid.primed = 1;
     }
     d->posctrl = (uint8_t)ctrl;
     d->cfg.posctrl = (uint8_t)ctrl;

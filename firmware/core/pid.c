@@ -47,7 +47,9 @@ int32_t sd_pid_step(sd_pid_t *p, int32_t e_q16, int32_t u_max_q16)
 {
     int32_t umax = fm_clamp32(u_max_q16, 0, (int32_t)1 << 30);
     e_q16 = fm_clamp32(e_q16, -((int32_t)1 << 30), (int32_t)1 << 30);
-    if (!p->primed) { p->e1_q16 = e_q16; p->primed = 1; }
+    /* e_{k-1} starts at 0 (reset) or at the handed-over error (drive.c), the
+     * same convention as BP-PID so both forms agree from the first step */
+    p->primed = 1;
 
     int32_t de = fm_sub_sat(e_q16, p->e1_q16);
     p->e1_q16 = e_q16;

@@ -24,7 +24,7 @@ typedef struct sd_pid {
     int64_t integ_q32;               /* I, rad/s in Q32 */
     int32_t u_q16;
     uint8_t saturated;
-    uint8_t primed;                  /* e_{k-1} valid */
+    uint8_t primed;                  /* stepped at least once */
 } sd_pid_t;
 
 void    sd_pid_init(sd_pid_t *p, int32_t kp_q16, int32_t ki_q16, int32_t kd_q16,

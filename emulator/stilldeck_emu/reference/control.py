@@ -150,8 +150,7 @@ class PID:
         self.primed = False
 
     def step(self, e, umax):
-        if not self.primed:
-            self.e1, self.primed = e, True
+        self.primed = True              # e1 starts at 0 (reset), as in pid.c
         de = e - self.e1
         self.e1 = e
         self.d = self.beta * self.d + (1 - self.beta) * de / self.dt
@@ -207,15 +206,15 @@ class BPPID:
         self.k = self.scale * self.gv
         self.restart(0.0)
 
-    def restart(self, u0):
-        self.e1 = self.d = self.d1 = self.y1 = 0.0
+    def restart(self, u0, e0=0.0, d0=0.0):
+        self.e1, self.d, self.d1, self.y1 = e0, d0, d0, 0.0
         self.u = u0
         self.primed = False
 
     def step(self, r, y, umax):
         e = r - y
-        if not self.primed:
-            self.e1, self.y1, self.primed = e, y, True
+        if not self.primed:            # e1 comes from restart()
+            self.y1, self.primed = y, True
         o1 = np.array([clamp(r / BP_RN, -BP_IN_CLAMP, BP_IN_CLAMP),
                        clamp(y / BP_RN, -BP_IN_CLAMP, BP_IN_CLAMP),
                        clamp(e / BP_EN, -BP_IN_CLAMP, BP_IN_CLAMP), 1.0])

@@ -1,7 +1,9 @@
 #include "core_test.h"
 #include "bppid.h"
+#include "pid.h"
 #include <string.h>
 #include <stdlib.h>
+#include <stdio.h>
 
 #define Q16(x) ((int32_t)llround((x) * 65536.0))
 static const int32_t SC[3] = { 450 * 65536, 75 * 65536, 15 * 65536 };
@@ -57,11 +59,44 @@ static void test_incremental_pid_form(void)
     sd_bppid_t b;
     init(&b, 1);
     b.learn = 0;
-    int32_t u1 = sd_bppid_step(&b, Q16(0.1), 0, Q16(150));      /* primes e1 = e: only Ki T e */
-    double k1 = b.k_q16[1] / 65536.0;
-    TEST_ASSERT_INT_WITHIN(Q16(0.001), Q16(k1 * 0.001 * 0.1), u1);
+    /* first step from e_{k-1} = 0: u = Kp e + Ki T e + Kd (1 - beta) e / T */
+    int32_t u1 = sd_bppid_step(&b, Q16(0.1), 0, Q16(150));
+    double kp = b.k_q16[0] / 65536.0, ki = b.k_q16[1] / 65536.0, kd = b.k_q16[2] / 65536.0;
+    TEST_ASSERT_INT_WITHIN(Q16(0.01), Q16(kp * 0.1 + ki * 0.001 * 0.1 + kd * 0.1 / 0.001 / 21.0), u1);
+    /* constant e: only Ki T e plus the decaying filtered-derivative change */
+    double d1 = 0.1 / 0.001 / 21.0, d2 = d1 * 20.0 / 21.0;
     int32_t u2 = sd_bppid_step(&b, Q16(0.1), 0, Q16(150));
-    TEST_ASSERT_INT_WITHIN(Q16(0.001), u1 + Q16(k1 * 0.001 * 0.1), u2);
+    TEST_ASSERT_INT_WITHIN(Q16(0.01), u1 + Q16(ki * 0.001 * 0.1 + kd * (d2 - d1)), u2);
+    /* restart from a handover (u, e, d kept): continues as if uninterrupted, no Kp e bump */
+    sd_bppid_restart(&b, u2, Q16(0.1), b.d_q16);
+    int32_t u3 = sd_bppid_step(&b, Q16(0.1), 0, Q16(150));
+    double d3 = d2 * 20.0 / 21.0;
+    TEST_ASSERT_INT_WITHIN(Q16(0.01), u2 + Q16(ki * 0.001 * 0.1 + kd * (d3 - d2)), u3);
+}
+
+static void test_frozen_network_equals_positional_pid(void)
+{
+    /* w3 = 0 -> g = 0.5 -> K = scale/2 = the PID's gains; without learning and
+     * below the output clamp the incremental form must reproduce the positional
+     * PID from the first step on (a dropped first error would leave a permanent
+     * Kp e offset; a truncated T e term a drifting one) */
+    sd_bppid_t b;
+    sd_pid_t p;
+    init(&b, 9);
+    b.learn = 0;
+    memset(b.w3_q24, 0, sizeof b.w3_q24);
+    sd_pid_init(&p, 225 * 65536, (int32_t)(37.5 * 65536), (int32_t)(7.5 * 65536), 1000, 20000);
+    uint32_t st = 77;
+    int32_t y = 0, worst = 0;
+    for (int k = 0; k < 5000; k++) {
+        int32_t r = (int32_t)(sin(k * 0.002) * 20 * 65536);
+        st ^= st << 13; st ^= st >> 17; st ^= st << 5;
+        y = r - (int32_t)(st % 1311) + 655 + (k < 10 ? 3000 : 0);   /* stays unsaturated */
+        int32_t ub = sd_bppid_step(&b, r, y, Q16(150));
+        int32_t up = sd_pid_step(&p, r - y, Q16(150));
+        if (abs(ub - up) > worst) worst = abs(ub - up);
+    }
+    TEST_ASSERT_TRUE(worst <= Q16(0.002));
 }
 
 static void test_output_clamp_and_weights_bounded(void)
@@ -117,6 +152,7 @@ int main(void)
     RUN_TEST(test_initial_gains_near_pid);
     RUN_TEST(test_zero_error_no_learning);
     RUN_TEST(test_incremental_pid_form);
+    RUN_TEST(test_frozen_network_equals_positional_pid);
     RUN_TEST(test_output_clamp_and_weights_bounded);
     RUN_TEST(test_learning_moves_gains);
     RUN_TEST(test_xorshift_known_sequence);
