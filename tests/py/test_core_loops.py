@@ -9,10 +9,10 @@ from stilldeck_emu.reference import loop
 
 # documented bounds (docs/fixed-point.md, "Reference comparisons")
 SPEED_IQ_BOUND_MA = 3
-PID_U_BOUND = 0.01                 # rad/s
-BP_GAIN_BOUND = (0.5, 0.05, 0.02)  # Kp, Ki, Kd absolute, open-loop 20 s random sequence
-CL_POS_BOUND_UM = (5.0, 30.0)      # closed loop 10 s, |act_C - act_float|: PID, BP-PID
-CL_GAIN_BOUND = (1.0, 0.05, 0.05)  # closed loop 10 s, BP-PID gain trajectories
+PID_U_BOUND = 0.005                # rad/s
+BP_GAIN_BOUND = (0.1, 0.01, 0.005) # Kp, Ki, Kd absolute, open-loop 20 s random sequence
+CL_POS_BOUND_UM = (5.0, 5.0)       # closed loop 10 s, |act_C - act_float|: PID, BP-PID
+CL_GAIN_BOUND = (0.3, 0.02, 0.02)  # closed loop 10 s, BP-PID gain trajectories
 
 
 def speed_c(refs, acts, iq_max=10000):
@@ -101,7 +101,7 @@ def test_bppid_gain_trajectories_open_loop_random():
         fk[i] = f.k
     dev = np.max(np.abs(k - fk), axis=0)
     assert np.all(dev <= BP_GAIN_BOUND), dev
-    assert np.max(np.abs(k[-1] - k[0])) > 1.0 * BP_GAIN_BOUND[0]       # the gains did move
+    assert np.max(np.abs(k[-1] - k[0])) > 10 * BP_GAIN_BOUND[0]        # the gains did move
 
 
 @pytest.fixture(scope="module")
