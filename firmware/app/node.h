@@ -41,6 +41,7 @@ void sd_node_on_sync(void *ctx, uint32_t period_us);
 void sd_node_on_comm_loss(void *ctx, uint8_t source);
 void sd_node_on_nmt(void *ctx, uint8_t from, uint8_t to);
 void sd_node_pp_step(sd_node_t *n);
+int32_t sd_node_clamp_velocity(const sd_node_t *n, int32_t v_um_s);
 /* node_od.c */
 uint32_t sd_node_od_check(void *ctx, const co_od_entry_t *e, const uint8_t *val, uint32_t len);
 void     sd_node_od_written(void *ctx, const co_od_entry_t *e);

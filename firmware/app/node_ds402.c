@@ -146,6 +146,35 @@ void sd_node_update(sd_node_t *n)
     n->in_update = 0;
 }
 
+/* Largest stroke speed the drive can follow: speed_max_mrad_s through the
+ * screw (eq. 19), um/s. Velocity set-points from the bus are clamped to it so a
+ * garbage feed-forward or CSV target cannot run the reference away. */
+static int32_t v_max_um_s(const sd_node_t *n)
+{
+    uint64_t den = (uint64_t)6283u * n->cfg.reduction_x1000;      /* 2 pi * ratio, x 10^6 */
+    uint64_t v = den ? (uint64_t)n->cfg.speed_max_mrad_s * n->cfg.screw_lead_um * 1000u / den : 0u;
+    return v > 0x7FFFFFFFu ? 0x7FFFFFFF : (int32_t)v;
+}
+
+int32_t sd_node_clamp_velocity(const sd_node_t *n, int32_t v)
+{
+    int32_t m = v_max_um_s(n);
+    return v > m ? m : (v < -m ? -m : v);
+}
+
+/* Time to move the reference by dist_um at the drive's top speed: interpolation
+ * periods are never shorter, so the reference (and a quick stop started from
+ * it) never moves faster than the leg can. */
+static uint32_t min_move_us(const sd_node_t *n, int64_t dist_um)
+{
+    int32_t vmax = v_max_um_s(n);
+    uint64_t us;
+    if (dist_um < 0) dist_um = -dist_um;
+    if (vmax <= 0) return 0;
+    us = (uint64_t)dist_um * 1000000u / (uint32_t)vmax;
+    return us > 0xFFFFFFFFu ? 0xFFFFFFFFu : (uint32_t)us;
+}
+
 /* Profile position (mode 1): a rising edge of controlword bit 4 takes 0x607A
  * (bit 6: relative to the last target) and moves there at 0x6081 in a straight
  * line (the drive's linear interpolation, no acceleration phase); bit 8 (halt)
@@ -173,6 +202,7 @@ void sd_node_pp_step(sd_node_t *n)
         if (dist < 0) dist = -dist;
         us = ((uint64_t)dist * 1000000u) / (r->profile_velocity ? r->profile_velocity : 1u);
         if (us > 0xFFFFFFFFu) us = 0xFFFFFFFFu;
+        if (us < min_move_us(n, dist)) us = min_move_us(n, dist);
         n->pp_target_um = (int32_t)t;
         (void)sd_drive_set_position_um(&n->drive, (int32_t)t, 0, (uint32_t)us);
         n->pp_ack = 1;
@@ -203,9 +233,10 @@ void sd_node_on_sync(void *ctx, uint32_t period_us)
             n->limit_active = 0;
             if (t > n->cfg.stroke_max_um) { t = n->cfg.stroke_max_um; n->limit_active = 1; }
             if (t < n->cfg.stroke_min_um) { t = n->cfg.stroke_min_um; n->limit_active = 1; }
-            (void)sd_drive_set_position_um(&n->drive, t, r->velocity_offset, interp_us(n, period_us));
+            uint32_t ip = interp_us(n, period_us), lim = min_move_us(n, (int64_t)t - n->sig.pos_ref_um);
+            (void)sd_drive_set_position_um(&n->drive, t, sd_node_clamp_velocity(n, r->velocity_offset), ip > lim ? ip : lim);
         } else if (r->modes_display == 9) {
-            (void)sd_drive_set_velocity_um_s(&n->drive, r->target_velocity);
+            (void)sd_drive_set_velocity_um_s(&n->drive, sd_node_clamp_velocity(n, r->target_velocity));
         }
     }
     sd_node_refresh(n);

@@ -81,7 +81,7 @@ void sd_node_od_written(void *ctx, const co_od_entry_t *e)
         break;
     case 0x60FFu:
         if (n->ds402.state == DS402_OPERATION_ENABLED && r->modes_display == 9)
-            (void)sd_drive_set_velocity_um_s(&n->drive, r->target_velocity);
+            (void)sd_drive_set_velocity_um_s(&n->drive, sd_node_clamp_velocity(n, r->target_velocity));
         break;
     default:
         break;

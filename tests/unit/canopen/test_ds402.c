@@ -102,7 +102,7 @@ static void test_csp_target_latched_on_sync_and_interpolated(void)
     sd_signals_t s;
     TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x60C2, 1, 2, 1));          /* 2 ms interpolation period */
     cw(0x06); cw(0x07); cw(0x0F); is(OE);
-    uint8_t d[8] = {0xE8, 0x03, 0, 0, 0, 0, 0, 0};                   /* 1000 um */
+    uint8_t d[8] = {0xC8, 0x00, 0, 0, 0, 0, 0, 0};                   /* 200 um in 2 ms: 100 mm/s */
     send(0x300 + ID, 8, d);
     ticks(20);
     sd_drive_signals(sd_node_drive(N), &s);
@@ -110,11 +110,19 @@ static void test_csp_target_latched_on_sync_and_interpolated(void)
     sync_frame();
     ticks(20);                                                        /* half the period */
     sd_drive_signals(sd_node_drive(N), &s);
-    TEST_ASSERT_INT_WITHIN(100, 500, s.pos_ref_um);                   /* linear interpolation */
+    TEST_ASSERT_INT_WITHIN(12, 100, s.pos_ref_um);                    /* linear interpolation */
     ticks(40);
     sd_drive_signals(sd_node_drive(N), &s);
-    TEST_ASSERT_INT_WITHIN(5, 1000, s.pos_ref_um);
-    TEST_ASSERT_INT_WITHIN(5, 1000, (int32_t)rd(0x6062, 0));
+    TEST_ASSERT_EQUAL(200, s.pos_ref_um);
+    TEST_ASSERT_EQUAL(200, (int32_t)rd(0x6062, 0));
+    /* a jump faster than the leg can go (20 mm in 2 ms) is rate-limited to the
+     * drive's top speed, 159 mm/s with the default config: 20 mm take ~126 ms */
+    d[0] = 0x20; d[1] = 0x4E;                                          /* 20000 um */
+    send(0x300 + ID, 8, d);
+    sync_frame();
+    ticks(20 * 63);
+    sd_drive_signals(sd_node_drive(N), &s);
+    TEST_ASSERT_INT_WITHIN(600, 10100, s.pos_ref_um);
     /* beyond the software limit: clamped, internal limit active */
     d[0] = 0x40; d[1] = 0x0D; d[2] = 0x03;                            /* 200000 um */
     send(0x300 + ID, 8, d);
