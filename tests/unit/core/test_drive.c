@@ -209,9 +209,7 @@ static void test_closed_loop_step_pid_and_bppid(void)
         sd_signals_t s;
         sd_drive_signals(&D, &s);
         TEST_ASSERT_EQUAL_UINT32(0, s.faults);
-        /* BP-PID's incremental form with time-varying gains leaves an offset that only
-         * its integral removes (slowly): wider window */
-        TEST_ASSERT_INT_WITHIN(ctrl ? 60 : 20, 10000, s.pos_act_um);
+        TEST_ASSERT_INT_WITHIN(20, 10000, s.pos_act_um);
         TEST_ASSERT_INT_WITHIN(300, 0, s.iq_ma);
         TEST_ASSERT_EQUAL_UINT8(ctrl, s.posctrl);
     }
