@@ -11,7 +11,7 @@ EMU_KERNEL_SRCS := emulator/kernel/hil.c
 EMU_KERNEL_HDRS := emulator/kernel/hil.h firmware/core/drive_api.h
 # Demo comparison length per case (8 runs); keeps `make demo` within ~10 min here.
 EMU_DEMO_DURATION ?= 60
-EMU_BENCH_DURATION ?= 10
+EMU_BENCH_DURATION ?= 30
 
 $(EMU_HIL_LIB): $(EMU_KERNEL_SRCS) $(EMU_KERNEL_HDRS) $(EMU_FW_LIB)
 	@mkdir -p $(dir $@)

@@ -20,7 +20,7 @@ import sys
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m stilldeck_emu.bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run (default 30)")
     ap.add_argument("--scenarios", default="regular,irregular",
                     help="comma-separated scenarios (default regular,irregular)")
     ap.add_argument("--controller", default="bppid", choices=("pid", "bppid"))
