@@ -10,6 +10,9 @@
 #define SD_NODE_PROG_MAX_BYTES (1024u * 1024u)   /* STM32F405 flash */
 #define SD_NODE_STANDSTILL_UM_S 1000              /* quick stop finished below 1 mm/s ... */
 #define SD_NODE_STANDSTILL_US   10000u            /* ... for 10 ms */
+/* Absolute cap of stroke speed set-points (1 m/s): with 0x6085 >= 1 m/s^2 a
+ * quick stop ends within 0.5 m of where it started, whatever the config. */
+#define SD_NODE_V_MAX_UM_S      1000000
 
 struct sd_node {
     sd_drive_t        drive;     /* by value: the node owns its drive */

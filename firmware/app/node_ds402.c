@@ -153,7 +153,7 @@ static int32_t v_max_um_s(const sd_node_t *n)
 {
     uint64_t den = (uint64_t)6283u * n->cfg.reduction_x1000;      /* 2 pi * ratio, x 10^6 */
     uint64_t v = den ? (uint64_t)n->cfg.speed_max_mrad_s * n->cfg.screw_lead_um * 1000u / den : 0u;
-    return v > 0x7FFFFFFFu ? 0x7FFFFFFF : (int32_t)v;
+    return v > SD_NODE_V_MAX_UM_S ? SD_NODE_V_MAX_UM_S : (int32_t)v;
 }
 
 int32_t sd_node_clamp_velocity(const sd_node_t *n, int32_t v)

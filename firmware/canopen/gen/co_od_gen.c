@@ -235,7 +235,7 @@ static const co_od_entry_t co_od_table[CO_OD_ENTRY_COUNT] = {
     {0x607Du, 1u, CO_T_I32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, stroke_min_um), 0xFFFE7960u, 0xFFFE7960u, 0x00000000u, 0},
     {0x607Du, 2u, CO_T_I32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, stroke_max_um), 0x000186A0u, 0x00000000u, 0x000186A0u, 0},
     {0x6081u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 4u, offsetof(co_od_ram_t, profile_velocity), 0x00004E20u, 0x00000001u, 0x000F4240u, 0},
-    {0x6085u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 4u, offsetof(co_od_ram_t, quick_stop_decel), 0x001E8480u, 0x000186A0u, 0x05F5E100u, 0},
+    {0x6085u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_RANGE | CO_F_APP, 4u, offsetof(co_od_ram_t, quick_stop_decel), 0x001E8480u, 0x000F4240u, 0x05F5E100u, 0},
     {0x60B1u, 0u, CO_T_I32, CO_A_RW | CO_A_RPDO, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, velocity_offset), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
     {0x60C2u, 0u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, interp_period_count), 0x00000002u, 0x00000000u, 0x000000FFu, 0},
     {0x60C2u, 1u, CO_T_U8, CO_A_RW, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, interp_period_value), 0x00000000u, 0x00000000u, 0x000000FFu, 0},

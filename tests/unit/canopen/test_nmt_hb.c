@@ -42,7 +42,7 @@ static void test_reset_communication_and_node(void)
 {
     sd_can_frame_t f;
     TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1017, 0, 77, 2));
-    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x6085, 0, 555555, 4));
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x6085, 0, 5555555, 4));
     TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x2001, 2, 1234, 4));
     nmt(0x01, ID);
     drain();
@@ -51,7 +51,7 @@ static void test_reset_communication_and_node(void)
     TEST_ASSERT_EQUAL(0, f.data[0]);
     TEST_ASSERT_EQUAL(127, sd_node_nmt_state(N));
     TEST_ASSERT_EQUAL(0, rd(0x1017, 0));              /* communication area restored */
-    TEST_ASSERT_EQUAL(555555, rd(0x6085, 0));         /* application area kept */
+    TEST_ASSERT_EQUAL(5555555, rd(0x6085, 0));         /* application area kept */
     TEST_ASSERT_EQUAL(1234, rd(0x2001, 2));
     nmt(0x81, 0);                                     /* reset node */
     expect_frame(0x700 + ID, &f);

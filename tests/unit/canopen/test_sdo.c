@@ -25,9 +25,9 @@ static void test_expedited_download(void)
     TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1017, 0, 250, 2));
     TEST_ASSERT_EQUAL(250, rd(0x1017, 0));
     /* size not indicated (0x22): the entry's size is used */
-    sd_can_frame_t r = sdo(0x22, 0x6085, 0, 123456);
+    sd_can_frame_t r = sdo(0x22, 0x6085, 0, 1234567);
     TEST_ASSERT_EQUAL_HEX8(0x60, r.data[0]);
-    TEST_ASSERT_EQUAL(123456, rd(0x6085, 0));
+    TEST_ASSERT_EQUAL(1234567, rd(0x6085, 0));
 }
 
 static void test_abort_codes_lookup_access_length_range(void)
