@@ -59,12 +59,19 @@ def served():
 
 # ---- no emulator needed -------------------------------------------------------
 
-def test_help_everywhere():
-    top = sd("--help", check=0)
-    for cmd in ("scan", "nmt", "sdo", "state", "mode", "move", "monitor", "log", "plot", "faults", "compensate"):
-        assert cmd in top.stdout
-        assert "usage: stilldeck " + cmd in sd(cmd, "--help", check=0).stdout
-    assert "usage: stilldeck sdo read" in sd("sdo", "read", "--help", check=0).stdout
+def test_help_everywhere(capsys):
+    from stilldeck.cli import main
+    sd("--help", check=0)                        # the console entry point itself, once
+    cmds = ("scan", "nmt", "sdo", "state", "mode", "move", "monitor", "log", "plot", "faults", "compensate")
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    top = capsys.readouterr().out
+    assert e.value.code == 0 and all(c in top for c in cmds)
+    for argv in [[c, "--help"] for c in cmds] + [["sdo", "read", "--help"], ["sdo", "write", "--help"]]:
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 0
+        assert "usage: stilldeck " + " ".join(argv[:-1]) in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("args, msg", [
