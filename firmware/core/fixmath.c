@@ -151,7 +151,12 @@ fm_scale_t fm_scale_make(uint64_t num, uint64_t den, unsigned pre)
 
 int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta)
 {
-    int64_t p = x * s->m;                             /* |x| < 2^32, m < 2^31 */
+    /* Callers keep |x| < 2^32; clamp anyway so no input can overflow the
+     * product (m < 2^31): the result then saturates like any other. */
+    const int64_t xmax = ((int64_t)1 << 32) - 1;
+    if (x > xmax) x = xmax;
+    if (x < -xmax) x = -xmax;
+    int64_t p = x * s->m;
     int n = s->sh - delta;
     if (n <= 0) {
         /* a scale above 2^31 x 2^delta would be needed: saturate */

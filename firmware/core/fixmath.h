@@ -96,7 +96,8 @@ typedef struct fm_scale {
 
 /* num / (den * 2^pre); num, den > 0 (den < 2^62). A zero num or den gives 0. */
 fm_scale_t fm_scale_make(uint64_t num, uint64_t den, unsigned pre);
-/* round(x * scale * 2^delta), saturated to int32; |x| < 2^32. */
+/* round(x * scale * 2^delta), saturated to int32 (x itself is clamped to
+ * |x| < 2^32 first, so any input is defined). */
 int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta);
 
 #endif

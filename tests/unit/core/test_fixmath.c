@@ -150,6 +150,10 @@ static void test_scale(void)
     TEST_ASSERT_EQUAL_INT32(-3000, fm_scale_apply(-1000, &three, 0));
     TEST_ASSERT_EQUAL_INT32(INT32_MAX, fm_scale_apply(((int64_t)1 << 32) - 1, &three, 0));   /* saturates */
     TEST_ASSERT_EQUAL_INT32(INT32_MIN, fm_scale_apply(-((int64_t)1 << 32) + 1, &three, 0));
+    /* far outside the documented range: still defined, still saturated */
+    TEST_ASSERT_EQUAL_INT32(INT32_MAX, fm_scale_apply(INT64_MAX, &three, 0));
+    TEST_ASSERT_EQUAL_INT32(INT32_MIN, fm_scale_apply(INT64_MIN, &three, 0));
+    TEST_ASSERT_EQUAL_INT32(INT32_MAX, fm_scale_apply((int64_t)8145683582LL, &big, 0));
     TEST_ASSERT_EQUAL_INT32(INT32_MAX, fm_scale_apply(1, &three, 40));                     /* huge delta */
     /* degenerate inputs give a zero scale */
     fm_scale_t z = fm_scale_make(0, 5, 0);
