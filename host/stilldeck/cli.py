@@ -377,22 +377,64 @@ def _read_row(conn, n):
 
 
 def _table(rows):
-    lines = [f"{'leg':>3} {'state':<20} {'pos mm':>9} {'vel mm/s':>9} {'iq mA':>7}  faults"]
+    passive = any("torque_permille" in r for r in rows)
+    lines = [f"{'leg':>3} {'state':<20} {'pos mm':>9} {'vel mm/s':>9} "
+             f"{'torque' if passive else 'iq mA':>8}  faults"]
     for r in rows:
         lines.append(f"{r['node']:>3} {r.get('state', '?'):<20} "
-                     f"{r['position_mm']:>9.3f} {r['velocity_mm_s']:>9.2f} {r['current_ma']:>7d}  {r['fault_text']}"
-                     if "faults" in r else f"{r['node']:>3} {r.get('state', '?'):<20} {'--':>9} {'--':>9} {'--':>7}  "
+                     f"{r['position_mm']:>9.3f} {r['velocity_mm_s']:>9.2f} "
+                     f"{r.get('torque_permille', r.get('current_ma', 0)):>8d}  {r['fault_text']}"
+                     if "faults" in r else f"{r['node']:>3} {r.get('state', '?'):<20} {'--':>9} {'--':>9} {'--':>8}  "
                      + r.get("note", ""))
     return lines
+
+
+class _PassiveRows:
+    """Leg rows from the PDOs on the bus (TPDO1 statusword + position, TPDO2
+    velocity + torque, EMCY): no SDO traffic, for watching a running master."""
+
+    def __init__(self, conn, nodes):
+        self.rows = {n: {"node": n, "state": "NO ANSWER"} for n in nodes}
+        net = conn.network()
+        for n in nodes:
+            net.subscribe(0x180 + n, self._tpdo1)
+            net.subscribe(0x280 + n, self._tpdo2)
+            net.subscribe(0x080 + n, self._emcy)
+
+    def _tpdo1(self, can_id, data, ts):
+        if len(data) >= 6:
+            sw, pos = struct.unpack_from("<Hi", data)
+            r = self.rows[can_id - 0x180]
+            r.update(statusword=sw, state=cia402.state_of(sw), position_mm=pos / 1000)
+            r.setdefault("velocity_mm_s", 0.0)
+            r.setdefault("torque_permille", 0)
+            r.setdefault("faults", 0)
+            r["fault_text"] = "FAULT (see faults)" if sw & 0x08 else r.get("fault_text", "none")
+
+    def _tpdo2(self, can_id, data, ts):
+        if len(data) >= 6:
+            vel, tq = struct.unpack_from("<ih", data)
+            self.rows[can_id - 0x280].update(velocity_mm_s=vel / 1000, torque_permille=tq)
+
+    def _emcy(self, can_id, data, ts):
+        if len(data) >= 2:
+            code = struct.unpack_from("<H", data)[0]
+            self.rows[can_id - 0x080]["fault_text"] = f"EMCY 0x{code:04X}" if code else "none"
+
+    def read(self):
+        return [dict(r) for r in self.rows.values()]
 
 
 def cmd_monitor(args, conn):
     tty = sys.stdout.isatty() and not args.json
     k = 0
     prev_lines = 0
+    passive = _PassiveRows(conn, args.nodes) if args.passive else None
+    if passive:
+        time.sleep(args.period)
     while args.count is None or k < args.count:
         t0 = time.monotonic()
-        rows = [_read_row(conn, n) for n in args.nodes]
+        rows = passive.read() if passive else [_read_row(conn, n) for n in args.nodes]
         if k == 0 and all(r.get("state") == "NO ANSWER" for r in rows):
             raise NoNode(f"none of the nodes {','.join(map(str, args.nodes))} answers on {conn.where}")
         if args.json:
@@ -654,6 +696,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-n", "--nodes", type=parse_nodes, default=list(range(1, 7)), help="node-IDs (default 1-6)")
     s.add_argument("--period", type=positive(), default=0.5, help="refresh period in s (default 0.5)")
     s.add_argument("--count", type=positive(int), default=None, help="stop after N refreshes")
+    s.add_argument("--passive", action="store_true",
+                   help="read the PDOs on the bus instead of polling by SDO (while a master runs SYNC)")
     s.set_defaults(func=cmd_monitor)
 
     s = sub.add_parser("log", parents=[common], help="record the bus to .asc, .blf or .log")

@@ -103,16 +103,26 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         time.sleep(1.5)
-        comp = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
-                               "compensate", "--duration", "5", "--ramp-s", "0.5", "--settle-s", "0.3",
-                               "--scenario", "regular", "--max-s", "20"],
-                              capture_output=True, text=True, timeout=40, cwd=ROOT)
+        comp = subprocess.Popen([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
+                                 "compensate", "--duration", "5", "--ramp-s", "0.5", "--settle-s", "0.3",
+                                 "--scenario", "regular", "--max-s", "20"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        time.sleep(3.5)
+        # watch the running master's PDOs from a third process
+        mon = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
+                              "monitor", "--passive", "--count", "2", "--period", "0.3"],
+                             capture_output=True, text=True, timeout=30, cwd=ROOT)
+        comp_out, comp_err = comp.communicate(timeout=40)
         time.sleep(0.5)
     finally:
         serve.terminate()
         out, err = serve.communicate(timeout=20)
-    assert comp.returncode == 0, comp.stderr
-    stats = json.loads(comp.stdout)
+    assert comp.returncode == 0, comp_err
+    stats = json.loads(comp_out)
+    assert mon.returncode == 0, mon.stderr
+    legs = json.loads(mon.stdout.splitlines()[-1])["legs"]
+    assert [leg["state"] for leg in legs] == ["OPERATION ENABLED"] * 6, legs
+    assert all(abs(leg["position_mm"]) < 100 for leg in legs)
     assert stats["state"] == "done" and stats["cycles"] > 500
     summary = json.loads(out)
     win = [w for w in summary["windows"] if w["enabled_fraction"] == 1.0 and w["rms_heave_mm"] is not None]
