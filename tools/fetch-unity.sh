@@ -3,10 +3,12 @@
 # which vendors it under tests/unity/. A throw-away apt configuration turns the
 # machine's own Debian "deb" sources into "deb-src", so no system file changes
 # and no mirror name is written anywhere.
-# Usage: tools/fetch-unity.sh DEST   (DEST gets unity.c, unity.h, unity_internals.h)
+# Usage: tools/fetch-unity.sh DEST   (DEST gets unity.c, unity.h, unity_internals.h,
+# unity_config.h). cjson's copy includes "../examples/unity_config.h"; that
+# include is pointed at the unity_config.h beside it, so -IDEST is all a test needs.
 set -euo pipefail
 dest=${1:?usage: fetch-unity.sh DEST}
-if [ -f "$dest/unity.c" ] && [ -f "$dest/unity.h" ]; then exit 0; fi
+if [ -f "$dest/unity.c" ] && [ -f "$dest/unity_config.h" ]; then exit 0; fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 mkdir -p "$tmp/sources.list.d" "$tmp/lists/partial" "$tmp/src"
@@ -32,5 +34,9 @@ u="$tmp/src/cjson/tests/unity/src"
 [ -f "$u/unity.c" ] || { echo "fetch-unity: tests/unity/src not found in cjson source" >&2; exit 1; }
 mkdir -p "$dest"
 cp "$u/unity.c" "$u/unity.h" "$u/unity_internals.h" "$dest/"
-cp "$tmp/src/cjson/tests/unity/LICENSE.txt" "$dest/" 2>/dev/null || true
+sed -i 's|#include "../examples/unity_config.h"|#include "unity_config.h"|' "$dest/unity_internals.h"
+printf '/* StillDeck: no Unity configuration beyond the defaults. */\n' > "$dest/unity_config.h"
+for f in "$tmp/src/cjson/tests/unity/LICENSE.txt" "$tmp/src/cjson/tests/unity/docs/license.txt"; do
+  [ -f "$f" ] && cp "$f" "$dest/LICENSE.txt" && break
+done
 echo "fetch-unity: Unity from $(basename "$dsc") -> $dest"

@@ -9,8 +9,7 @@ CORE_HDRS := $(wildcard $(CORE_DIR)/*.h)
 CORE_TEST_DIR   := tests/unit/core
 CORE_TEST_SRCS  := $(sort $(wildcard $(CORE_TEST_DIR)/test_*.c))
 CORE_TEST_BINS  := $(patsubst $(CORE_TEST_DIR)/%.c,$(BUILD)/test/core/%,$(CORE_TEST_SRCS))
-CORE_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 -I$(CORE_DIR) -I$(UNITY_DIR) -I$(CORE_TEST_DIR) \
-                   -I$(CORE_TEST_DIR)/unity_shim/include
+CORE_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 -I$(CORE_DIR) -I$(UNITY_DIR) -I$(CORE_TEST_DIR)
 
 # core and Unity compiled once (same flags), linked into every test binary
 CORE_TEST_OBJS := $(patsubst $(CORE_DIR)/%.c,$(BUILD)/test/core/obj/%.o,$(CORE_SRCS)) $(BUILD)/test/core/obj/unity.o
