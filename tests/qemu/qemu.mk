@@ -38,8 +38,15 @@ test-qemu-bitexact: $(TGT_BX_BUILD)/vectors.bin $(TGT_BX_BUILD)/harness_host $(T
 
 TEST_LATE_TARGETS += test-qemu-bitexact
 
+# CANopen on the image under QEMU through the SLCAN debug port (USART3).
+.PHONY: test-qemu-slcan
+test-qemu-slcan: $(TGT_IMAGES)
+	$(if $(filter 1,$(TGT_HAVE_NODE)),$(TGT_PY) tests/qemu/slcan_test.py --qemu $(TGT_QEMU) \
+	  --boot $(TGT_BOOT_ELF) --app $(TGT_ELF),@echo "test-qemu-slcan: no CANopen node in this build, skipped")
+TEST_LATE_TARGETS += test-qemu-slcan
+
 # Host unit tests of the drivers' register-independent parts (ASan/UBSan).
-TGT_DRVTEST_SRCS := tests/qemu/drivers/test_target_drivers.c $(addprefix $(TGT_DIR)/,can_bits.c pwm.c gpio.c iwdg.c flash.c)
+TGT_DRVTEST_SRCS := tests/qemu/drivers/test_target_drivers.c $(addprefix $(TGT_DIR)/,can_bits.c pwm.c gpio.c iwdg.c flash.c slcan.c)
 TGT_DRVTEST_BIN  := $(BUILD)/test/target/test_target_drivers
 $(TGT_DRVTEST_BIN): $(TGT_DRVTEST_SRCS) $(wildcard $(TGT_DIR)/*.h) $(UNITY_DIR)/unity.c
 	@mkdir -p $(@D)

@@ -40,6 +40,7 @@
 #define IRQ_CAN1_RX0       20
 #define IRQ_CAN1_SCE       22
 #define IRQ_TIM1_BRK_TIM9  24
+#define IRQ_USART3         39
 #define IRQ_COUNT          82
 
 /* ---- RCC ------------------------------------------------------------------ */
@@ -69,6 +70,7 @@
 #define RCC_AHB1ENR_GPIOB  (1u << 1)
 #define RCC_AHB1ENR_GPIOC  (1u << 2)
 #define RCC_APB1ENR_TIM5   (1u << 3)
+#define RCC_APB1ENR_USART3 (1u << 18)
 #define RCC_APB1ENR_CAN1   (1u << 25)
 #define RCC_APB1ENR_PWR    (1u << 28)
 #define RCC_APB2ENR_TIM1   (1u << 0)
@@ -125,11 +127,15 @@
 
 /* ---- USART1 (APB2) -------------------------------------------------------- */
 #define USART1_BASE    0x40011000u
+#define USART3_BASE    0x40004800u
 #define USART_SR       0x00u
 #define USART_DR       0x04u
 #define USART_BRR      0x08u
 #define USART_CR1      0x0Cu
 #define USART_SR_TXE   (1u << 7)
+#define USART_SR_RXNE  (1u << 5)
+#define USART_SR_ORE   (1u << 3)
+#define USART_CR1_RXNEIE (1u << 5)
 #define USART_CR1_UE   (1u << 13)
 #define USART_CR1_TE   (1u << 3)
 #define USART_CR1_RE   (1u << 2)

@@ -31,6 +31,8 @@
 #include "usart.h"
 #include "drive_api.h"
 #if TGT_HAVE_NODE
+#include "co_loop.h"
+#include "dbg_uart.h"
 #include "node_api.h"
 #endif
 
@@ -51,19 +53,6 @@ static uint64_t g_mem[TGT_MEM_BYTES / 8u];
 static sd_port_t g_port;
 static tgt_port_ctx_t g_port_ctx;
 
-
-static inline uint32_t crit_enter(void)
-{
-    uint32_t old;
-    __asm volatile("mrs %0, basepri" : "=r"(old));
-    __asm volatile("msr basepri, %0" : : "r"(0x10u) : "memory");   /* masks ADC and below */
-    return old;
-}
-
-static inline void crit_exit(uint32_t old)
-{
-    __asm volatile("msr basepri, %0" : : "r"(old) : "memory");
-}
 
 static void say(const char *s) { tgt_usart_puts(s); }
 
@@ -160,15 +149,19 @@ int main(void)
     say(can_state_name(can_rc));
     say("\n");
     say(tgt_iwdg_start(TGT_IWDG_MS) ? "iwdg: 100 ms\n" : "iwdg: registers do not read back (absent), running without\n");
+#if TGT_HAVE_NODE
+    static tgt_co_t co;
+    if (node) {
+        tgt_dbg_init();
+        tgt_co_init(&co, node, can_rc != TGT_CAN_ERR_ABSENT);
+        say("slcan: USART3 PB10/PB11 460800 8N1 (CANopen over SLCAN for a PC)\n");
+    }
+#endif
     say("main loop: 1 kHz SysTick\n");
     tgt_usart_flush();
 
     uint32_t last_ms = tgt_millis(), last_us = tgt_micros(), next_status = last_ms + 1000u;
     uint32_t loops = 0u;
-#if TGT_HAVE_NODE
-    sd_can_frame_t tx;
-    bool tx_pending = false;
-#endif
     for (;;) {
         while (tgt_millis() == last_ms) __asm volatile("wfi");
         last_ms = tgt_millis();
@@ -176,35 +169,7 @@ int main(void)
         last_us = now_us;
         loops++;
 #if TGT_HAVE_NODE
-        if (node) {
-            sd_can_frame_t rx;
-            while (tgt_can_pop(&rx)) {
-                uint32_t k = crit_enter();
-                sd_node_rx(node, &rx);
-                crit_exit(k);
-            }
-            uint32_t k = crit_enter();
-            sd_node_process(node, dt_us);
-            crit_exit(k);
-            for (;;) {
-                if (!tx_pending) {
-                    k = crit_enter();
-                    tx_pending = sd_node_tx_pop(node, &tx);
-                    crit_exit(k);
-                    if (!tx_pending) break;
-                }
-                if (!tgt_can_send(&tx)) {
-                    /* No mailbox free (or no CAN): keep it, retry next loop.
-                     * Without a controller the queue is dropped instead. */
-                    tgt_can_status_t cs;
-                    tgt_can_status(&cs);
-                    if (!cs.present) tx_pending = false;
-                    else break;
-                } else {
-                    tx_pending = false;
-                }
-            }
-        }
+        if (node) tgt_co_poll(&co, dt_us);
 #else
         (void)dt_us;
 #endif
@@ -238,6 +203,13 @@ int main(void)
             say_kv(" tx=", cs.tx_frames);
             say(" faults=0x");
             tgt_usart_put_hex(faults, 4u);
+#if TGT_HAVE_NODE
+            if (node) {
+                say_kv(" nmt=", sd_node_nmt_state(node));
+                say_kv(" slcan_rx=", co.slcan_rx);
+                say_kv(" slcan_tx=", co.slcan_tx);
+            }
+#endif
             say(tgt_pwm_break_latched() ? " BREAK\n" : "\n");
         }
     }

@@ -36,6 +36,7 @@ void CAN1_TX_IRQHandler(void) WEAK_ALIAS;
 void CAN1_RX0_IRQHandler(void) WEAK_ALIAS;
 void CAN1_SCE_IRQHandler(void) WEAK_ALIAS;
 void TIM1_BRK_TIM9_IRQHandler(void) WEAK_ALIAS;
+void USART3_IRQHandler(void) WEAK_ALIAS;
 
 typedef void (*vector_t)(void);
 
@@ -61,6 +62,7 @@ const vector_t tgt_vectors[16 + IRQ_COUNT] = {
     [16 + IRQ_CAN1_RX0] = CAN1_RX0_IRQHandler,
     [16 + IRQ_CAN1_SCE] = CAN1_SCE_IRQHandler,
     [16 + IRQ_TIM1_BRK_TIM9] = TIM1_BRK_TIM9_IRQHandler,
+    [16 + IRQ_USART3] = USART3_IRQHandler,
 };
 #pragma GCC diagnostic pop
 

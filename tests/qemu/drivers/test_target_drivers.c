@@ -9,6 +9,7 @@
 #include "flash.h"
 #include "iwdg.h"
 #include "pwm.h"
+#include "slcan.h"
 
 void setUp(void) {}
 void tearDown(void) {}
@@ -203,6 +204,73 @@ static void test_flash_sector_map(void)
     TEST_ASSERT_EQUAL_HEX32(0x100000u, total);
 }
 
+static bool feed_line(tgt_slcan_t *s, const char *line, sd_can_frame_t *f, char reply[TGT_SLCAN_MAX_OUT])
+{
+    bool got = false;
+    for (const char *p = line; *p; p++) {
+        bool g = tgt_slcan_feed(s, (uint8_t)*p, f, reply);
+        if (*p != '\r') TEST_ASSERT_EQUAL_INT(0, reply[0]);   /* answers only at CR */
+        got = got || g;
+    }
+    return got;
+}
+
+static void test_slcan_round_trip(void)
+{
+    tgt_slcan_t s;
+    tgt_slcan_init(&s);
+    char reply[TGT_SLCAN_MAX_OUT], line[TGT_SLCAN_MAX_OUT];
+    sd_can_frame_t f, g;
+    TEST_ASSERT_FALSE(feed_line(&s, "t1230\r", &g, reply));        /* not open yet */
+    TEST_ASSERT_EQUAL_STRING("\a", reply);
+    TEST_ASSERT_FALSE(feed_line(&s, "O\r", &g, reply));
+    TEST_ASSERT_EQUAL_STRING("\r", reply);
+    for (int k = 0; k < 2000; k++) {
+        memset(&f, 0, sizeof f);
+        f.id = xs() & 0x7FFu;
+        f.dlc = (uint8_t)(xs() % 9u);
+        f.rtr = (uint8_t)((xs() & 7u) == 0u);
+        for (int i = 0; i < f.dlc && !f.rtr; i++) f.data[i] = (uint8_t)xs();
+        size_t n = tgt_slcan_format(&f, line);
+        TEST_ASSERT_EQUAL_UINT32((uint32_t)(f.rtr ? 6u : 6u + 2u * f.dlc), (uint32_t)(n));
+        memset(&g, 0x5A, sizeof g);
+        TEST_ASSERT_TRUE(feed_line(&s, line, &g, reply));
+        TEST_ASSERT_EQUAL_STRING("z\r", reply);
+        TEST_ASSERT_EQUAL_UINT32(f.id, g.id);
+        TEST_ASSERT_EQUAL_UINT8(f.dlc, g.dlc);
+        TEST_ASSERT_EQUAL_UINT8(f.rtr, g.rtr);
+        TEST_ASSERT_EQUAL_MEMORY(f.data, g.data, 8);
+    }
+    sd_can_frame_t sdo = {.id = 0x601, .dlc = 8, .rtr = 0, .data = {0x40, 0x00, 0x10, 0, 0, 0, 0, 0xAB}};
+    tgt_slcan_format(&sdo, line);
+    TEST_ASSERT_EQUAL_STRING("t601840001000000000AB\r", line);
+}
+
+static void test_slcan_bad_lines(void)
+{
+    const char *bad[] = {"t12\r", "t1239\r", "t80000\r", "t12310\r", "t1231G0\r", "t123200\r",
+                         "tXYZ0\r", "S9\r", "Q\r", "r1231FF\r",
+                         "t12380000000000000000000000000000000000\r"};
+    tgt_slcan_t s;
+    tgt_slcan_init(&s);
+    char reply[TGT_SLCAN_MAX_OUT];
+    sd_can_frame_t g;
+    (void)feed_line(&s, "O\r", &g, reply);
+    for (unsigned i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        TEST_ASSERT_FALSE_MESSAGE(feed_line(&s, bad[i], &g, reply), bad[i]);
+        TEST_ASSERT_EQUAL_STRING_MESSAGE("\a", reply, bad[i]);
+    }
+    TEST_ASSERT_EQUAL_UINT32(sizeof bad / sizeof bad[0], s.errors);
+    /* still in sync after the garbage; CR LF tolerated */
+    TEST_ASSERT_TRUE(feed_line(&s, "t7FF0\r\n", &g, reply));
+    TEST_ASSERT_EQUAL_UINT32(0x7FFu, g.id);
+    TEST_ASSERT_FALSE(feed_line(&s, "V\r", &g, reply));
+    TEST_ASSERT_EQUAL_STRING("V0101\r", reply);
+    sd_can_frame_t inval = {.id = 0x800, .dlc = 1, .rtr = 0, .data = {0}};
+    char line[TGT_SLCAN_MAX_OUT];
+    TEST_ASSERT_EQUAL_UINT32(0u, (uint32_t)tgt_slcan_format(&inval, line));
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -215,5 +283,7 @@ int main(void)
     RUN_TEST(test_dead_time_encoding);
     RUN_TEST(test_iwdg_calc);
     RUN_TEST(test_flash_sector_map);
+    RUN_TEST(test_slcan_round_trip);
+    RUN_TEST(test_slcan_bad_lines);
     return UNITY_END();
 }
