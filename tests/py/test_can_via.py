@@ -5,6 +5,7 @@ udp_multicast)."""
 import json
 import os
 import random
+import signal
 import subprocess
 import sys
 import time
@@ -70,6 +71,14 @@ def test_cli_run_via_can_json():
     assert d["controller"] == "bppid" and d["bus_load"] <= 0.5
 
 
+def test_compensate_without_drives_says_no_node():
+    port = 48000 + random.randrange(1000)
+    p = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--timeout", "0.3",
+                        "compensate", "--duration", "1"], capture_output=True, text=True, timeout=30, cwd=ROOT)
+    assert p.returncode == 4, p.stderr
+    assert "no answer from node(s) 1, 2, 3, 4, 5, 6" in p.stderr
+
+
 def test_drive_lost_from_bus_stops_with_a_clear_error():
     """A drive going bus-off mid-run: the master sees its heartbeat and TPDO stop."""
     from stilldeck_emu import scenarios, via_can
@@ -104,14 +113,16 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
     try:
         time.sleep(1.5)
         comp = subprocess.Popen([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
-                                 "compensate", "--duration", "5", "--ramp-s", "0.5", "--settle-s", "0.3",
-                                 "--scenario", "regular", "--max-s", "20"],
+                                 "compensate", "--ramp-s", "0.5", "--settle-s", "0.3",
+                                 "--scenario", "regular", "--max-s", "30"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         time.sleep(3.5)
         # watch the running master's PDOs from a third process
         mon = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
                               "monitor", "--passive", "--count", "2", "--period", "0.3"],
                              capture_output=True, text=True, timeout=30, cwd=ROOT)
+        time.sleep(3.0)
+        comp.send_signal(signal.SIGINT)              # Ctrl-C: ramp out, settle at neutral, switch off
         comp_out, comp_err = comp.communicate(timeout=40)
         time.sleep(0.5)
     finally:
@@ -123,7 +134,7 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
     legs = json.loads(mon.stdout.splitlines()[-1])["legs"]
     assert [leg["state"] for leg in legs] == ["OPERATION ENABLED"] * 6, legs
     assert all(abs(leg["position_mm"]) < 100 for leg in legs)
-    assert stats["state"] == "done" and stats["cycles"] > 500
+    assert stats["state"] == "done" and stats["cycles"] > 500     # no --duration: done only via Ctrl-C
     summary = json.loads(out)
     win = [w for w in summary["windows"] if w["enabled_fraction"] == 1.0 and w["rms_heave_mm"] is not None]
     assert len(win) >= 3, summary["windows"]
