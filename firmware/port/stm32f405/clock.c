@@ -39,7 +39,11 @@ uint32_t tgt_clock_init(void)
     }
 
     REG32(RCC_BASE + RCC_CR) &= ~RCC_CR_PLLON;
-    REG32(RCC_BASE + RCC_PLLCFGR) = pllm | (336u << 6) | (0u << 16) | (7u << 24) |
+    /* PLLM [5:0], PLLN [14:6], PLLP [17:16] (0 = /2), PLLSRC [22], PLLQ [27:24];
+     * the reserved bits keep their reset value. */
+    const uint32_t fields = 0x0F437FFFu;
+    REG32(RCC_BASE + RCC_PLLCFGR) = (REG32(RCC_BASE + RCC_PLLCFGR) & ~fields) |
+                                    pllm | (336u << 6) | (0u << 16) | (7u << 24) |
                                     ((flags & TGT_CLK_HSI_FALLBACK) ? 0u : RCC_PLLCFGR_SRC_HSE);
     if (!(flags & TGT_CLK_HSI_FALLBACK)) REG32(RCC_BASE + RCC_CR) |= RCC_CR_CSSON; /* HSE loss -> NMI, HSI */
     REG32(RCC_BASE + RCC_CR) |= RCC_CR_PLLON;
