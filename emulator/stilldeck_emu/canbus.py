@@ -658,12 +658,3 @@ class CanBus:
             # idle time counts in the windowed load too
             self._account_busy(t, t)
         return out
-
-    def run_until_idle(self, t_limit: float) -> float:
-        """Advance until every queue is empty (or ``t_limit``); returns the time."""
-        while self.now < t_limit:
-            nxt = self._next_start()
-            if nxt is None:
-                break
-            self.advance_to(min(t_limit, max(nxt, self.free_at) + 1e-9 + 135 * self.bit_time))
-        return self.now

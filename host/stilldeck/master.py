@@ -333,9 +333,7 @@ class CompensationMaster:
         except MasterError as e:
             self._fail(e.kind, str(e), e.node)
             return
-        self._wait = w
-        if w.cond():            # already true: go on at the next poll
-            pass
+        self._wait = w           # checked at the next poll
 
     def _supervise(self, t):
         if self.state not in ("ramp-in", "run", "ramp-out", "settle"):
