@@ -29,7 +29,9 @@ def run(args, apps=None, extra=(), min_alive=None, timeout=None, until_banner=Fa
     apps = [args.app] if apps is None else apps
     min_alive = args.min_alive if min_alive is None else min_alive
     timeout = args.timeout if timeout is None else timeout
-    cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+    # -icount: guest time advances with executed instructions (8 ns each,
+    # idle time skipped), so the timing checks hold on a loaded host.
+    cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-icount", "shift=3",
            "-serial", "stdio", "-kernel", args.boot]
     for a in apps:
         cmd += ["-device", f"loader,file={a}"]
@@ -48,7 +50,7 @@ def run(args, apps=None, extra=(), min_alive=None, timeout=None, until_banner=Fa
                 text = out.decode("latin-1")
                 if until_banner and "main loop:" in text:
                     break
-                if len(ALIVE.findall(text)) >= min_alive:
+                if len(ALIVE.findall(text[:text.rfind("\n") + 1])) >= min_alive:   # complete lines
                     break
             elif proc.poll() is not None:
                 break

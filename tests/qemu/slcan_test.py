@@ -7,10 +7,10 @@ bounded in time: the SLCAN handshake (V, O); NMT reset-communication gives
 the boot-up frame; SDO expedited upload of 0x1000 (device type, CiA 402) and
 of 0x6041; an SDO abort 0x06020000 for an object that does not exist; SDO
 download of the heartbeat time 0x1017 then heartbeats in pre-operational;
-NMT start -> heartbeat state 05 and the console's status line nmt=5; the
-node still answers afterwards and the main loop keeps printing status lines.
---burst N adds N seeded garbage/random lines first (off by default: QEMU
-7.2's USART model stops delivering input after a few hundred bytes).
+NMT start -> heartbeat state 05 and the console's status line nmt=5; then
+--burst (300) seeded garbage lines and random frames, each answered (z / CR /
+BEL) before the next, after which the node still answers SDO and the main
+loop still prints status lines (no lock-up).
 """
 import argparse
 import os
@@ -83,7 +83,7 @@ def sdo_upload(p, index, sub):
 def run(args):
     tmp = tempfile.mkdtemp(prefix="sd-slcan-")
     sock_path, con_path = os.path.join(tmp, "slcan.sock"), os.path.join(tmp, "console.txt")
-    cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+    cmd = [args.qemu, "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-icount", "shift=3",
            "-serial", f"file:{con_path}", "-serial", "null",
            "-serial", f"unix:{sock_path},server=on,wait=off",
            "-kernel", args.boot, "-device", f"loader,file={args.app}"]
@@ -139,6 +139,8 @@ def run(args):
         for k in range(args.burst):
             if k % 3 == 0:
                 junk = bytes(rng.choice(b"tTrR0123456789ABCDEFxyz \x00\xff") for _ in range(rng.randint(1, 40)))
+                if junk in (b"O", b"C", b"V", b"F") or (len(junk) == 2 and junk[:1] == b"S"):
+                    junk += b"x"                        # a real command, not garbage
                 p.send(junk + b"\r")
             else:
                 cob = rng.choice([0x000, 0x080, 0x100, 0x200 + NODE, 0x300 + NODE, 0x400 + NODE,
@@ -173,9 +175,7 @@ def main():
     ap.add_argument("--boot", required=True)
     ap.add_argument("--app", required=True)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--burst", type=int, default=0,
-                    help="random/garbage lines after the checks (default 0: QEMU 7.2's USART stops "
-                         "delivering input after a few hundred bytes, see docs/target.md)")
+    ap.add_argument("--burst", type=int, default=300, help="seeded garbage/random lines")
     args = ap.parse_args()
     try:
         secs = run(args)

@@ -45,13 +45,13 @@ static bool line_done(tgt_slcan_t *s, sd_can_frame_t *f, char reply[TGT_SLCAN_MA
     unsigned n = s->len;
     if (n == 0u) { put(reply, "\r"); return false; }
     switch (l[0]) {
-    case 'O': s->open = 1; put(reply, "\r"); return false;
-    case 'C': s->open = 0; put(reply, "\r"); return false;
+    case 'O': if (n != 1u) break; s->open = 1; put(reply, "\r"); return false;
+    case 'C': if (n != 1u) break; s->open = 0; put(reply, "\r"); return false;
     case 'S':
         if (n == 2u && l[1] >= '0' && l[1] <= '8') { put(reply, "\r"); return false; }
         break;
-    case 'V': put(reply, "V0101\r"); return false;
-    case 'F': put(reply, "F00\r"); return false;
+    case 'V': if (n != 1u) break; put(reply, "V0101\r"); return false;
+    case 'F': if (n != 1u) break; put(reply, "F00\r"); return false;
     case 't':
     case 'r': {
         uint32_t id, dlc;

@@ -250,7 +250,7 @@ static void test_slcan_bad_lines(void)
 {
     const char *bad[] = {"t12\r", "t1239\r", "t80000\r", "t12310\r", "t1231G0\r", "t123200\r",
                          "tXYZ0\r", "S9\r", "Q\r", "r1231FF\r",
-                         "t12380000000000000000000000000000000000\r"};
+                         "t12380000000000000000000000000000000000\r", "Ox\r", "Cx\r", "V1\r", "FC47\r"};
     tgt_slcan_t s;
     tgt_slcan_init(&s);
     char reply[TGT_SLCAN_MAX_OUT];
