@@ -45,7 +45,7 @@
 #define TGT_PWM_HZ       20000u
 #define TGT_DEAD_NS      500u
 #define TGT_IWDG_MS      100u
-#define TGT_MEM_BYTES    (16u * 1024u)   /* drive or node instance (sd_*_size() checked at boot) */
+#define TGT_MEM_BYTES    (8u * 1024u)    /* drive or node instance (sd_*_size() checked at boot) */
 
 #if TGT_HAVE_CORE
 static uint64_t g_mem[TGT_MEM_BYTES / 8u];
