@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import struct
 import sys
@@ -506,6 +507,36 @@ def _collect_plot_data(msgs, nodes):
     return legs, mru
 
 
+def _render_plot(legs, mru, out, window_s=None):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for n, (ts, ys) in legs.items():
+        if ts:
+            a1.plot(ts, ys, label=f"leg {n}")
+    a1.set_ylabel("stroke from mid [mm]")
+    if any(ts for ts, _ in legs.values()):
+        a1.legend(loc="upper right", fontsize="small", ncol=3)
+    a1.grid(True, alpha=0.3)
+    if mru[0]:
+        a2.plot(mru[0], mru[1], label="heave [mm]")
+        a2.plot(mru[0], mru[2], label="roll [deg]")
+        a2.plot(mru[0], mru[3], label="pitch [deg]")
+        a2.legend(loc="upper right", fontsize="small")
+    a2.set_ylabel("deck (MRU)")
+    a2.set_xlabel("time [s]")
+    a2.grid(True, alpha=0.3)
+    if window_s:
+        t_last = max([ts[-1] for ts, _ in legs.values() if ts] + (mru[0][-1:] or [0.0]))
+        a2.set_xlim(max(0.0, t_last - window_s), max(t_last, window_s))
+    fig.tight_layout()
+    tmp = out + ".tmp.png"
+    fig.savefig(tmp, dpi=100)          # then rename: a viewer never sees half a file
+    os.replace(tmp, out)
+    plt.close(fig)
+
+
 def cmd_plot(args, conn):
     import can
     if args.log:
@@ -516,38 +547,33 @@ def cmd_plot(args, conn):
         except Exception as e:
             raise BadArgument(f"cannot read {args.log}: {e}") from None
     else:
-        bus = conn.bus()
+        # live: record, and with --refresh rewrite the PNG (last --window s)
+        # every REFRESH seconds so an image viewer shows it as it comes
+        reader = can.BufferedReader()        # a notifier thread receives while we render
+        notifier = can.Notifier(conn.bus(), [reader])
         msgs = []
-        t_end = time.monotonic() + args.duration
-        while time.monotonic() < t_end:
-            m = bus.recv(timeout=0.05)
-            if m is not None:
-                msgs.append(m)
+        t0 = time.monotonic()
+        t_end = t0 + args.duration
+        t_next = t0 + (args.refresh or math.inf)
+        try:
+            while time.monotonic() < t_end:
+                time.sleep(min(0.05, max(0.0, t_end - time.monotonic())))
+                while (m := reader.get_message(0.0)) is not None:
+                    msgs.append(m)
+                if time.monotonic() >= t_next:
+                    legs, mru = _collect_plot_data(msgs, args.nodes)
+                    if any(ts for ts, _ in legs.values()) or mru[0]:
+                        _render_plot(legs, mru, args.out, args.window)
+                    t_next += args.refresh
+        finally:
+            notifier.stop()
+        while (m := reader.get_message(0.0)) is not None:
+            msgs.append(m)
     legs, mru = _collect_plot_data(msgs, args.nodes)
     if not any(ts for ts, _ in legs.values()) and not mru[0]:
         raise NoNode("no leg TPDO1 (0x181-0x186) and no MRU frames (0x1B0) " +
                      (f"in {args.log}" if args.log else f"heard on {conn.where} in {args.duration:g} s"))
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for n, (ts, ys) in legs.items():
-        if ts:
-            a1.plot(ts, ys, label=f"leg {n}")
-    a1.set_ylabel("stroke from mid [mm]")
-    a1.legend(loc="upper right", fontsize="small", ncol=3)
-    a1.grid(True, alpha=0.3)
-    if mru[0]:
-        a2.plot(mru[0], mru[1], label="heave [mm]")
-        a2.plot(mru[0], mru[2], label="roll [deg]")
-        a2.plot(mru[0], mru[3], label="pitch [deg]")
-        a2.legend(loc="upper right", fontsize="small")
-    a2.set_ylabel("deck (MRU)")
-    a2.set_xlabel("time [s]")
-    a2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(args.out, dpi=100)
-    plt.close(fig)
+    _render_plot(legs, mru, args.out)
     _emit(args, {"out": args.out, "frames": len(msgs)}, f"plot of {len(msgs)} frames written to {args.out}")
 
 
@@ -711,6 +737,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=positive(), default=5.0, help="live recording time in s (default 5)")
     s.add_argument("-n", "--nodes", type=parse_nodes, default=list(range(1, 7)))
     s.add_argument("-o", "--out", default="stilldeck-plot.png", help="PNG to write")
+    s.add_argument("--refresh", type=positive(), default=None,
+                   help="live: rewrite the PNG every S seconds while recording")
+    s.add_argument("--window", type=positive(), default=10.0, help="live refresh: seconds shown (default 10)")
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("faults", parents=[common], help="read (and reset) drive faults")

@@ -198,3 +198,11 @@ def test_state_mode_move_monitor_and_fault_cycle(served, tmp_path):
     p = sd("--json", "faults", "1", "--reset", port=port, check=0)
     assert json.loads(p.stdout)["nodes"][0]["after_reset"] == "SWITCH ON DISABLED"
     sd("nmt", "preop", "-n", "1", port=port, check=0)
+
+
+@needs_fw
+def test_live_plot_of_the_mru(served, tmp_path):
+    png = tmp_path / "live.png"
+    p = sd("--json", "plot", "--duration", "1.5", "--refresh", "0.5", "-o", str(png), port=served, check=0)
+    assert json.loads(p.stdout)["frames"] > 200            # MRU at 200 Hz + heartbeats
+    assert png.stat().st_size > 1000
