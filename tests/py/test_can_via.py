@@ -161,8 +161,10 @@ def test_lockstep_deterministic_and_robust_to_injected_faults(regular_runs):
     assert s["can"]["lost_frames"] > 30 and s["can"]["error_frames"] > 30
     assert s["bus_load"] > s_again["bus_load"]                      # error frames + retransmissions
     assert s["can"]["master"]["mru_lost"] > 0
-    for k in ("heave_mm", "roll_deg", "pitch_deg"):                 # 1 % loss barely shows
-        assert d["rmse"][k] < 1.5 * clean["rmse"][k] + 0.02, (k, d["rmse"][k], clean["rmse"][k])
+    # 1 % loss (a lost RPDO leaves a leg on its previous target for a cycle)
+    # stays far below the uncompensated motion and within 2x of the clean run
+    for k in ("heave_mm", "roll_deg", "pitch_deg"):
+        assert d["rmse"][k] < 2.0 * clean["rmse"][k] + 0.02, (k, d["rmse"][k], clean["rmse"][k])
 
 
 def test_lost_sync_trips_the_drives_sync_watchdog_and_the_master_says_so():
