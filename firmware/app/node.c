@@ -79,6 +79,19 @@ uint16_t sd_node_statusword(const sd_node_t *n)
     return n->co.ram.statusword;
 }
 
+void sd_node_set_program_store(sd_node_t *n, const sd_port_t *port, uint32_t nvm_offset, uint32_t max_bytes)
+{
+    n->prog_port = (port && port->nvm_write && port->nvm_erase) ? port : 0;
+    n->prog_off = nvm_offset;
+    n->prog_max = max_bytes;
+    n->co.ram.flash_status_area1 = SD_PROG_NONE;
+}
+
+uint32_t sd_node_program_status(const sd_node_t *n)
+{
+    return n->co.ram.flash_status_area1;
+}
+
 void sd_node_get_stats(const sd_node_t *n, sd_node_stats_t *s)
 {
     s->rx_frames = n->co.stats.rx_frames;

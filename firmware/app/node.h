@@ -7,7 +7,9 @@
 #include "co.h"
 #include "ds402.h"
 
-#define SD_NODE_PROG_MAX_BYTES (1024u * 1024u)   /* STM32F405 flash */
+#define SD_NODE_PROG_MAX_BYTES (1024u * 1024u)   /* without a store: STM32F405 flash */
+enum { SD_PROG_NONE = 0, SD_PROG_CLEARED = 1, SD_PROG_LOADING = 2, SD_PROG_COMPLETE = 3, SD_PROG_START = 4,
+       SD_PROG_ERROR = 0x80 };
 #define SD_NODE_STANDSTILL_UM_S 1000              /* quick stop finished below 1 mm/s ... */
 #define SD_NODE_STANDSTILL_US   10000u            /* ... for 10 ms */
 /* Absolute cap of stroke speed set-points (1 m/s): with 0x6085 >= 1 m/s^2 a
@@ -25,6 +27,9 @@ struct sd_node {
     uint32_t standstill_us;
     uint32_t prog_crc;           /* running CRC-32 of a program download */
     uint32_t prog_bytes;
+    const sd_port_t *prog_port;  /* update-slot store (NULL: images are only checked) */
+    uint32_t prog_off;           /* NVM offset of the slot */
+    uint32_t prog_max;           /* slot size */
     uint8_t  node_id;
     uint8_t  comm_fault;         /* CO_SRC_* of a loss latched as a fault (0x6007 = 1) until fault reset */
     uint8_t  last_loss;          /* CO_SRC_* of the last communication loss (0x2006:4) */

@@ -52,5 +52,13 @@ uint8_t  sd_node_id(const sd_node_t *n);
 uint8_t  sd_node_nmt_state(const sd_node_t *n);
 uint16_t sd_node_statusword(const sd_node_t *n);
 void     sd_node_get_stats(const sd_node_t *n, sd_node_stats_t *s);
+/* Firmware update: program downloads into 0x1F50:1 go to port->nvm_write at
+ * nvm_offset + offset (at most max_bytes); 0x1F51:1 = 3 erases that range with
+ * port->nvm_erase first. Without a store (the default) images are only checked
+ * (length, CRC-32 in 0x2F00). port must outlive the node; NULL detaches. */
+void     sd_node_set_program_store(sd_node_t *n, const sd_port_t *port, uint32_t nvm_offset, uint32_t max_bytes);
+/* 0x1F57:1: 0 no image, 1 cleared, 2 downloading, 3 complete, 4 start requested
+ * (0x1F51:1 = 1 after a complete image: the port may now switch slots), 0x80|n store error. */
+uint32_t sd_node_program_status(const sd_node_t *n);
 
 #endif

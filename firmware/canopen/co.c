@@ -147,7 +147,8 @@ uint32_t co_comm_check(co_t *co, const co_od_entry_t *e, const uint8_t *val, uin
         return CO_AB_NONE;
     default:
         if (e->index >= 0x1400u && e->index <= 0x1BFFu) return co_pdo_check(co, e, val, len);
-        return CO_AB_NONE;
+        /* others (e.g. program control 0x1F51) belong to the application */
+        return co->app.check ? co->app.check(co->app.ctx, e, val, len) : CO_AB_NONE;
     }
 }
 
@@ -166,5 +167,7 @@ void co_comm_written(co_t *co, const co_od_entry_t *e)
         co->sync_lost = 0;
     } else if (e->index >= 0x1400u && e->index <= 0x1BFFu) {
         co_pdo_configure_all(co);
+    } else if (co->app.written) {
+        co->app.written(co->app.ctx, e);
     }
 }

@@ -13,6 +13,23 @@
 #include <stdlib.h>
 #include "node.h"
 
+/* A RAM "flash" as the program store, so 0x1F50/0x1F51 reach a real sink. */
+static uint8_t g_flash[2048];
+static int32_t f_erase(void *ctx, uint32_t addr, uint32_t len)
+{
+    (void)ctx;
+    if (addr > sizeof g_flash || len > sizeof g_flash - addr) return -3;
+    memset(g_flash + addr, 0xFF, len);
+    return 0;
+}
+static int32_t f_write(void *ctx, uint32_t addr, const uint8_t *buf, uint32_t len)
+{
+    (void)ctx;
+    if (addr > sizeof g_flash || len > sizeof g_flash - addr) return -2;
+    memcpy(g_flash + addr, buf, len);
+    return 0;
+}
+
 static int legal_nmt(uint8_t s) { return s == 4 || s == 5 || s == 127; }
 
 /* Statusword bits 0-3, 5, 6 must encode one CiA 402 state. */
@@ -31,7 +48,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     sd_tick_out_t out;
     size_t i;
     uint8_t id = (uint8_t)(size ? (data[0] % 127u) + 1u : 1u);
+    static sd_port_t port;
     if (sd_node_init(&node, id, 0) != SD_OK) abort();
+    port.nvm_erase = f_erase;
+    port.nvm_write = f_write;
+    if (size > 1 && (data[1] & 1u)) sd_node_set_program_store(&node, &port, 0, sizeof g_flash);
     for (i = 1; i + 12 <= size; i += 12) {
         const uint8_t *r = &data[i];
         uint8_t op = r[0] & 3u, par = (uint8_t)(r[0] >> 2);

@@ -31,9 +31,10 @@ def seeds():
     s["nmt"] = hdr + frame(0, b"\x01\x00") + frame(0, b"\x80\x05") + frame(0, b"\x82\x00") + frame(0, b"\x81\x05")
     s["sdo_exp"] = hdr + sdo(0x40, 0x00, 0x10, 0) + sdo(0x2B, 0x17, 0x10, 0, 100, 0) + sdo(0x23, 0x16, 0x10, 1, 0xF4, 1, 0x7F, 0) + wait(20)
     s["sdo_seg_up"] = hdr + sdo(0x40, 0x08, 0x10, 0) + sdo(0x60) + sdo(0x70) + sdo(0x60)
-    s["sdo_seg_dn"] = hdr + sdo(0x21, 0x50, 0x1F, 1, 14) + sdo(0x00, 1, 2, 3, 4, 5, 6, 7) + sdo(0x11, 1, 2, 3, 4, 5, 6, 7)
+    clear = sdo(0x2F, 0x51, 0x1F, 1, 3)
+    s["sdo_seg_dn"] = hdr + clear + sdo(0x21, 0x50, 0x1F, 1, 14) + sdo(0x00, 1, 2, 3, 4, 5, 6, 7) + sdo(0x11, 1, 2, 3, 4, 5, 6, 7)
     blk = sdo(0xC6, 0x50, 0x1F, 1, 10) + frame(0x600 + NODE, b"\x01abcdefg") + frame(0x600 + NODE, b"\x82hij\0\0\0\0") + sdo(0xD1, 0x12, 0x34)
-    s["sdo_blk"] = hdr + blk
+    s["sdo_blk"] = hdr + clear + blk + sdo(0x2F, 0x51, 0x1F, 1, 1)
     walk = frame(0, b"\x01\x00") + ticks(40)
     for cw in (0x06, 0x07, 0x0F):
         walk += frame(0x200 + NODE, struct.pack("<H", cw)) + ticks(20)

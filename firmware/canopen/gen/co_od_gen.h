@@ -97,6 +97,7 @@ typedef struct co_od_ram {
     uint32_t tpdo4_map_m6;   /* 0x1A03:6 */
     uint32_t tpdo4_map_m7;   /* 0x1A03:7 */
     uint32_t tpdo4_map_m8;   /* 0x1A03:8 */
+    uint32_t flash_status_area1;   /* 0x1F57:1 */
     int32_t live_gains_kp_q16;   /* 0x2003:1 */
     int32_t live_gains_ki_q16;   /* 0x2003:2 */
     int32_t live_gains_kd_q16;   /* 0x2003:3 */
@@ -170,6 +171,9 @@ typedef struct co_od_ram {
     uint8_t tpdo3_map_count;   /* 0x1A02:0 */
     uint8_t tpdo4_map_count;   /* 0x1A03:0 */
     uint8_t program_data_count;   /* 0x1F50:0 */
+    uint8_t program_control_count;   /* 0x1F51:0 */
+    uint8_t program_control_area1;   /* 0x1F51:1 */
+    uint8_t flash_status_count;   /* 0x1F57:0 */
     uint8_t posctrl_select;   /* 0x2000:0 */
     uint8_t pid_gains_count;   /* 0x2001:0 */
     uint8_t bppid_count;   /* 0x2002:0 */
@@ -192,7 +196,7 @@ typedef struct co_od_ram {
     char sw_version[33];   /* 0x100A:0 */
 } co_od_ram_t;
 
-#define CO_OD_ENTRY_COUNT 211u
-#define CO_OD_OBJECT_COUNT 67u
+#define CO_OD_ENTRY_COUNT 215u
+#define CO_OD_OBJECT_COUNT 69u
 
 #endif

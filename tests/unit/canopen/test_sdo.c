@@ -298,6 +298,77 @@ static void test_block_download_bad_crc_and_client_abort(void)
     TEST_ASSERT_EQUAL(1000000, rd(0x1006, 0));
 }
 
+/* A flash-like store: erase sets 0xFF, a write may only clear bits. */
+static uint8_t g_flash[256];
+static int g_fail_write;
+static int32_t f_erase(void *ctx, uint32_t addr, uint32_t len)
+{
+    (void)ctx;
+    if (addr + len > sizeof g_flash) return -3;
+    memset(g_flash + addr, 0xFF, len);
+    return 0;
+}
+static int32_t f_write(void *ctx, uint32_t addr, const uint8_t *buf, uint32_t len)
+{
+    (void)ctx;
+    if (g_fail_write || addr + len > sizeof g_flash) return -2;
+    for (uint32_t i = 0; i < len; i++) {
+        if ((g_flash[addr + i] & buf[i]) != buf[i]) return -4;    /* not erased */
+        g_flash[addr + i] = buf[i];
+    }
+    return 0;
+}
+
+static void test_program_download_into_a_store(void)
+{
+    static sd_port_t port;
+    uint8_t img[21];
+    sd_can_frame_t r;
+    memset(&port, 0, sizeof port);
+    port.nvm_erase = f_erase;
+    port.nvm_write = f_write;
+    memset(g_flash, 0, sizeof g_flash);
+    g_fail_write = 0;
+    for (int i = 0; i < 21; i++) img[i] = (uint8_t)(0xA0 + i);
+    sd_node_set_program_store(N, &port, 16, 64);
+    TEST_ASSERT_EQUAL(0, sd_node_program_status(N));
+    r = sdo(0x21, 0x1F50, 1, 21);                                     /* not cleared yet */
+    TEST_ASSERT_EQUAL_HEX32(0x08000022, abort_of(r));
+    TEST_ASSERT_EQUAL_HEX32(0x08000022, sdo_write(0x1F51, 1, 1, 1));   /* start without image */
+    TEST_ASSERT_EQUAL_HEX32(0x06090030, sdo_write(0x1F51, 1, 2, 1));   /* reset: unsupported */
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1F51, 1, 3, 1));            /* clear */
+    TEST_ASSERT_EQUAL(1, rd(0x1F57, 1));
+    TEST_ASSERT_EQUAL_HEX8(0xFF, g_flash[16]);
+    TEST_ASSERT_EQUAL_HEX8(0x00, g_flash[15]);                         /* outside the slot */
+    r = sdo(0x21, 0x1F50, 1, 100);                                     /* bigger than the slot */
+    TEST_ASSERT_EQUAL_HEX32(0x06070012, abort_of(r));
+    r = sdo(0x21, 0x1F50, 1, 21);
+    TEST_ASSERT_EQUAL_HEX8(0x60, r.data[0]);
+    seg(0x00, 0, 0, img, &r);
+    TEST_ASSERT_EQUAL(2, sd_node_program_status(N));                   /* (an SDO read would end the transfer) */
+    seg(0x10, 0, 0, img + 7, &r);
+    seg(0x00, 0, 1, img + 14, &r);
+    TEST_ASSERT_EQUAL_HEX8(0x20, r.data[0]);
+    TEST_ASSERT_EQUAL_MEMORY(img, g_flash + 16, 21);
+    TEST_ASSERT_EQUAL(3, sd_node_program_status(N));
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1F51, 1, 1, 1));            /* start */
+    TEST_ASSERT_EQUAL(4, sd_node_program_status(N));
+    /* a failing store aborts with 0x08000020 and reports the error */
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1F51, 1, 3, 1));
+    g_fail_write = 1;
+    sdo(0x21, 0x1F50, 1, 7);
+    seg(0x00, 0, 1, img, &r);
+    TEST_ASSERT_EQUAL_HEX32(0x08000020, abort_of(r));
+    TEST_ASSERT_EQUAL_HEX32(0x82, rd(0x1F57, 1));
+    /* not while the power stage is on */
+    g_fail_write = 0;
+    go_operational();
+    ticks(40);
+    cw(0x06); cw(0x07); cw(0x0F);
+    TEST_ASSERT_EQUAL_HEX32(0x08000022, sdo_write(0x1F51, 1, 3, 1));
+    sd_node_set_program_store(N, 0, 0, 0);
+}
+
 static void test_sdo_not_served_when_stopped(void)
 {
     uint8_t d[8] = {0x40, 0x00, 0x10, 0};
@@ -325,6 +396,7 @@ int main(void)
     RUN_TEST(test_timeout);
     RUN_TEST(test_block_download_crc_and_retransmit);
     RUN_TEST(test_block_download_bad_crc_and_client_abort);
+    RUN_TEST(test_program_download_into_a_store);
     RUN_TEST(test_sdo_not_served_when_stopped);
     return UNITY_END();
 }
