@@ -14,6 +14,10 @@ Runs on the host after the guest has powered off (no 30x slowdown here):
         nmt/state/batch/move/position .json): six drives found with their
         identity, the SDO read agrees with the scan, the CiA 402 state
         machine reached Operation Enabled, the CSP move got there.
+    check_guest.py selftest OUTDIR DBC
+        The checks above can fail: each runs on copies of OUTDIR's results
+        spoiled in one way (a frame dropped or changed, a node's heartbeats
+        or the SYNCs removed, a leg short of its target) and must reject it.
     check_guest.py pytest JUNIT_XML
         The project's socketcan tests ran in the guest: at least one test,
         none failed, none skipped (a skip there means vcan0 did not work).
@@ -173,6 +177,12 @@ def cmd_hil(args):
         if dist and got / dist < 0.5:
             problems.append(f"the leg moved {got} um of {dist} um during the move")
 
+    for step, what in (("brakes", "MRU frames before the move"), ("settle", "MRU frames after the move"),
+                       ("heartbeats", f"node {n}'s heartbeats once 0x1017 was set")):
+        rc, out = _get(step)
+        if rc != 0:
+            problems.append(f"the wait for {what} timed out ({out})")
+
     rc, pos = _get("position")
     if rc != 0 or not isinstance(pos, dict) or pos.get("index") != 0x6064:
         problems.append(f"stilldeck sdo read {n} 0x6064:0 failed (exit {rc}: {pos})")
@@ -190,6 +200,73 @@ def cmd_hil(args):
     print(f"check_guest: host tool over vcan0: " + ("all checks passed" if not problems
                                                       else f"{len(problems)} problem(s)"))
     return 1 if problems else 0
+
+
+def cmd_selftest(args):
+    import contextlib
+    import io
+    import os
+    import re
+    import shutil
+    import tempfile
+
+    src = args.outdir
+    with open(os.path.join(src, "stage1.log")) as f:
+        s1 = f.read().splitlines(True)
+    with open(os.path.join(src, "stage2.log")) as f:
+        s2 = f.read().splitlines(True)
+    cases = []
+    with tempfile.TemporaryDirectory() as tmp:
+        def write(name, lines):
+            path = os.path.join(tmp, name)
+            with open(path, "w") as f:
+                f.writelines(lines)
+            return path
+
+        sent = os.path.join(src, "stage1_sent.json")
+        cases.append(("stage 1 log missing a frame", ["frames", write("a.log", s1[:-1]), sent]))
+        cases.append(("stage 1 log with a changed byte",
+                      ["frames", write("b.log", [re.sub(r"#DEADBEEF", "#DEADBEEE", x) for x in s1]), sent]))
+        cases.append(("stage 1 log with an extra frame",
+                      ["frames", write("c.log", s1 + s1[-1:]), sent]))
+        dbc = args.dbc
+        no_hb3 = [x for x in s2 if " 703#" not in x]
+        cases.append(("node 3's heartbeats and boot-up removed",
+                      ["canopen", write("d.log", no_hb3), dbc]))
+        cases.append(("SYNC frames removed", ["canopen", write("e.log", [x for x in s2 if " 080#" not in x]), dbc]))
+        cases.append(("the MRU's TPDO1 removed", ["canopen", write("f.log", [x for x in s2 if " 1B0#" not in x]), dbc]))
+        cases.append(("a DBC frame with a wrong length",
+                      ["canopen", write("g.log", s2 + [re.sub(r" 1B0#\S+", " 1B0#0102", next(x for x in s2 if " 1B0#" in x))]),
+                       dbc]))
+        spoilt = os.path.join(tmp, "hil")
+        shutil.copytree(src, spoilt)
+        with open(os.path.join(spoilt, "batch.json")) as f:
+            batch = json.load(f)
+        for r in batch:
+            if r.get("name") == "position" and isinstance(r.get("out"), dict):
+                r["out"]["value"] = r["out"]["value"] - 1000
+        with open(os.path.join(spoilt, "batch.json"), "w") as f:
+            json.dump(batch, f)
+        cases.append(("leg 1 settled 1 mm short", ["hil", spoilt]))
+        spoilt2 = os.path.join(tmp, "hil2")
+        shutil.copytree(src, spoilt2)
+        with open(os.path.join(spoilt2, "scan.json")) as f:
+            scan = json.load(f)
+        scan["nodes"] = [d for d in scan["nodes"] if d.get("node") != 5]
+        with open(os.path.join(spoilt2, "scan.json"), "w") as f:
+            json.dump(scan, f)
+        cases.append(("scan without node 5", ["hil", spoilt2]))
+
+        bad = []
+        for what, argv in cases:
+            with contextlib.redirect_stdout(io.StringIO()):
+                rc = main(argv)
+            if rc != 1:
+                bad.append(f"{what}: exit {rc}, not 1")
+    for b in bad:
+        print("check_guest: selftest FAIL:", b)
+    print(f"check_guest: selftest: {len(cases) - len(bad)}/{len(cases)} spoilt results rejected")
+    return 1 if bad else 0
 
 
 def classify(m):
@@ -324,11 +401,14 @@ def main(argv=None):
     h.add_argument("--nodes", default="1-6")
     h.add_argument("--move-node", type=int, default=1)
     h.add_argument("--move-mm", type=float, default=2.0)
+    t = sub.add_parser("selftest", help="the checks reject spoilt copies of the results")
+    t.add_argument("outdir")
+    t.add_argument("dbc")
     p = sub.add_parser("pytest", help="the in-guest socketcan pytests passed, none skipped")
     p.add_argument("junit")
     args = ap.parse_args(argv)
     try:
-        return {"frames": cmd_frames, "canopen": cmd_canopen, "pytest": cmd_pytest, "hil": cmd_hil}[args.cmd](args)
+        return {"frames": cmd_frames, "canopen": cmd_canopen, "pytest": cmd_pytest, "hil": cmd_hil, "selftest": cmd_selftest}[args.cmd](args)
     except (OSError, ValueError, KeyError) as e:
         print(f"check_guest: error: {e}", file=sys.stderr)
         return 2

@@ -12,6 +12,11 @@ of every command. A command may start with ``@NAME`` to name its record.
 OUT_JSON gets one record per command: name, argv, exit status, stdout
 (parsed as JSON when it is), seconds taken. Every command runs even if an
 earlier one failed; exit status: the highest of the commands'.
+
+One step is not a stilldeck command: ``!wait-frames CAN_ID COUNT [TIMEOUT_S]``
+waits until COUNT frames with that identifier have passed on the bus
+(socketcan). Waiting for heartbeats waits for *simulated* time, which is
+what matters when the emulator runs slower than the wall clock.
 """
 import contextlib
 import io
@@ -39,6 +44,22 @@ def main(argv):
 
     from stilldeck.cli import main as stilldeck_main
 
+    def bus_opt(name, default=None):
+        return bus[bus.index(name) + 1] if name in bus and bus.index(name) + 1 < len(bus) else default
+
+    def wait_frames(can_id, count, timeout_s=60.0):
+        import can
+        can_id, count, timeout_s = int(can_id, 0), int(count), float(timeout_s)
+        seen = 0
+        deadline = time.monotonic() + timeout_s
+        with can.Bus(interface=bus_opt("-i", "socketcan"), channel=bus_opt("-c", "vcan0"),
+                     can_filters=[{"can_id": can_id, "can_mask": 0x7FF, "extended": False}]) as b:
+            while seen < count and time.monotonic() < deadline:
+                if b.recv(timeout=max(0.0, deadline - time.monotonic())) is not None:
+                    seen += 1
+        print(json.dumps({"can_id": can_id, "wanted": count, "seen": seen}))
+        return 0 if seen >= count else 1
+
     records, worst = [], 0
     for i, cmd in enumerate(cmds):
         name = cmd[0][1:] if cmd[0].startswith("@") else f"cmd{i}"
@@ -47,7 +68,10 @@ def main(argv):
         t0 = time.monotonic()
         with contextlib.redirect_stdout(buf):
             try:
-                rc = stilldeck_main(bus + cmd)
+                if cmd[0] == "!wait-frames":
+                    rc = wait_frames(*cmd[1:])
+                else:
+                    rc = stilldeck_main(bus + cmd)
             except SystemExit as e:  # argparse errors exit
                 rc = e.code if isinstance(e.code, int) else 1
         rc = rc or 0
@@ -56,7 +80,7 @@ def main(argv):
             parsed = json.loads(text)
         except ValueError:
             parsed = text
-        records.append({"name": name, "argv": ["stilldeck"] + bus + cmd, "rc": rc, "out": parsed,
+        records.append({"name": name, "argv": cmd if cmd[0].startswith("!") else ["stilldeck"] + bus + cmd, "rc": rc, "out": parsed,
                         "seconds": round(time.monotonic() - t0, 2)})
         print(f"guest_batch: stilldeck {' '.join(cmd)}: exit {rc} ({records[-1]['seconds']} s) "
               f"{text.strip()[:160]}", flush=True)

@@ -21,7 +21,8 @@ vcan-guest: | $(STAMP_APT)
 	@tests/vcan/fetch.sh $(VCAN_DIR)
 	@tests/vcan/mkinitramfs.sh $(VCAN_DIR)
 
-test-vcan: $(STAMP_VENV)
+# the guest runs the emulator: it needs the same built libraries as pytest
+test-vcan: $(STAMP_VENV) $(PY_TEST_DEPS)
 	@if [ -n "$(STILLDECK_SKIP_VCAN)" ]; then \
 	  if [ "$(CI)" = true ]; then \
 	    echo "test-vcan: error: STILLDECK_SKIP_VCAN is set but CI=true: the vcan guest test may not be skipped on CI" >&2; exit 1; fi; \
@@ -43,6 +44,7 @@ test-vcan: $(STAMP_VENV)
 	$(PY) tests/vcan/check_guest.py canopen $(VCAN_OUT)/stage2.log $(VCAN_DBC) --nodes 1-6 --mru 0x30 \
 	    --json $(VCAN_OUT)/stage2-summary.json || exit 1; \
 	$(PY) tests/vcan/check_guest.py hil $(VCAN_OUT) --nodes 1-6 --move-node 1 --move-mm 2 || exit 1; \
+	$(PY) tests/vcan/check_guest.py selftest $(VCAN_OUT) $(VCAN_DBC) || exit 1; \
 	echo "test-vcan: passed in $$(( $$(date +%s) - t0 )) s (guest $$(cat $(VCAN_OUT)/wall_s) s incl. boot)"
 
 vcan-clean:
