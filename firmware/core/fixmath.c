@@ -39,24 +39,46 @@ int32_t fm_g_q16(int32_t x_q16)
     return (FM_Q16_ONE + fm_tanh_q16(x_q16) + 1) >> 1;
 }
 
+/* 1/sqrt(f) seeds, Q15, for f = t/2^32 in the 48 buckets [i/64, (i+1)/64),
+ * i = 16..63 (harmonic mean of the bucket's end values: <= 0.8 % off). */
+static const uint16_t fm_rsqrt_seed_q15[48] = {
+    64543, 62671, 60953, 59369, 57902, 56539, 55268, 54079, 52964, 51915,
+    50926, 49991, 49106, 48266, 47468, 46709, 45984, 45293, 44632, 43998,
+    43391, 42809, 42249, 41711, 41193, 40693, 40212, 39747, 39298, 38863,
+    38443, 38036, 37642, 37260, 36889, 36529, 36180, 35840, 35510, 35188,
+    34875, 34571, 34274, 33985, 33703, 33428, 33159, 32897
+};
+
 uint32_t fm_isqrt64(uint64_t x)
 {
-    uint64_t res = 0;
+    /* Division-free and exact: normalise x to m = x * 4^k in [2^62, 2^64),
+     * take y ~= 1/sqrt(f) for f = (m >> 32)/2^32 from a seed table and two
+     * Newton steps y *= (3 - f y^2)/2 (32x32->64 multiplies, ~2e-7 relative),
+     * s = f y ~= sqrt(m) / 2^32, one residual step s += (m - s^2) / (2 s)
+     * (the 1/s is y again), scale back by 2^k and fix the last unit by
+     * comparing squares. ~60 instructions on a Cortex-M4 instead of ~320
+     * for the bit-serial loop. */
     if (x == 0) return 0;
-    /* start at the highest power of 4 <= x (saves the empty iterations) */
     uint32_t hi = (uint32_t)(x >> 32);
     unsigned lz = hi ? fm_clz32(hi) : 32 + fm_clz32((uint32_t)x);
-    uint64_t bit = (uint64_t)1 << ((63 - lz) & ~1u);
-    while (bit != 0) {
-        if (x >= res + bit) {
-            x -= res + bit;
-            res = (res >> 1) + bit;
-        } else {
-            res >>= 1;
-        }
-        bit >>= 2;
+    unsigned sh = lz & ~1u;                          /* even: sqrt(x) = sqrt(m) / 2^(sh/2) */
+    uint64_t m = x << sh;
+    uint32_t t = (uint32_t)(m >> 32);                /* [2^30, 2^32) */
+    uint32_t y = (uint32_t)fm_rsqrt_seed_q15[(t >> 26) - 16] << 15;   /* Q30 */
+    for (int k = 0; k < 2; k++) {
+        uint32_t fy = (uint32_t)(((uint64_t)t * y) >> 32);            /* f y, Q30 */
+        uint32_t fyy = (uint32_t)(((uint64_t)fy * y) >> 30);          /* f y^2, Q30 */
+        y = (uint32_t)(((uint64_t)y * (3u * (1u << 30) - fyy)) >> 31);
     }
-    return (uint32_t)res;
+    int64_t s0 = (int64_t)(((uint64_t)t * y) >> 30); /* ~sqrt(m), < 2^32 */
+    int64_t r = (int64_t)(m - (uint64_t)s0 * (uint64_t)s0);          /* |r| < 2^45 */
+    int64_t sm = s0 + (((r >> 16) * (int64_t)y) >> 47);
+    if (sm < 0) sm = 0;
+    if (sm > (int64_t)UINT32_MAX) sm = UINT32_MAX;
+    uint32_t res = (uint32_t)((uint64_t)sm >> (sh >> 1));
+    while ((uint64_t)res * res > x) res--;
+    while (res < UINT32_MAX && ((uint64_t)res + 1) * ((uint64_t)res + 1) <= x) res++;
+    return res;
 }
 
 uint32_t fm_isqrt32(uint32_t x)
@@ -78,14 +100,18 @@ uint32_t fm_isqrt32(uint32_t x)
 
 unsigned fm_clz32(uint32_t x)
 {
-    unsigned n = 0;
     if (x == 0) return 32;
+#if defined(__GNUC__)
+    return (unsigned)__builtin_clz(x);               /* one CLZ instruction on the M4 */
+#else
+    unsigned n = 0;
     if (!(x & 0xFFFF0000u)) { n += 16; x <<= 16; }
     if (!(x & 0xFF000000u)) { n += 8;  x <<= 8; }
     if (!(x & 0xF0000000u)) { n += 4;  x <<= 4; }
     if (!(x & 0xC0000000u)) { n += 2;  x <<= 2; }
     if (!(x & 0x80000000u)) { n += 1; }
     return n;
+#endif
 }
 
 uint32_t fm_recip_q40(uint32_t x)
@@ -93,18 +119,20 @@ uint32_t fm_recip_q40(uint32_t x)
     if (x < 256u) x = 256u;                          /* keeps the result below 2^32 */
     unsigned n = fm_clz32(x);
     /* m = x * 2^n in [2^31, 2^32): the fraction m/2^32 in [0.5, 1) */
-    uint64_t m = (uint64_t)x << n;
-    /* y ~= 2^62 / m, i.e. 1/(m/2^32) in Q30, range (2^30, 2^31]. Seed 48/17 - 32/17 f. */
-    int64_t y = (int64_t)3031741621LL - (int64_t)(((uint64_t)2021161081u * m) >> 32);
+    uint32_t m = x << n;
+    /* y ~= 2^62 / m, i.e. 1/(m/2^32) in Q30, range (2^30, 2^31]. Seed 48/17 - 32/17 f.
+     * y stays in (0, 2^32) and |e| < 2^27, so 32-bit words with 32x32->64
+     * multiplies give exactly the 64-bit arithmetic this was written in. */
+    uint32_t y = 3031741621u - (uint32_t)(((uint64_t)2021161081u * m) >> 32);
     for (int k = 0; k < 3; k++) {
         /* e = 1 - f*y in Q30; y += y*e */
-        int64_t fy = (int64_t)((m * (uint64_t)y) >> 32);          /* Q30 */
-        int64_t e = ((int64_t)1 << 30) - fy;
-        y += (y * e) >> 30;
+        int32_t fy = (int32_t)(((uint64_t)m * y) >> 32);           /* Q30 */
+        int32_t e = ((int32_t)1 << 30) - fy;
+        y = (uint32_t)((int64_t)y + (((int64_t)y * e) >> 30));
     }
     /* 2^40/x = y * 2^(n + 40 - 32 - 30) = y * 2^(n - 22) */
     int sh = (int)n - 22;
-    uint64_t r = sh >= 0 ? (uint64_t)y << sh : (uint64_t)y >> (unsigned)(-sh);
+    uint64_t r = sh >= 0 ? (uint64_t)y << sh : (uint64_t)(y >> (unsigned)(-sh));
     return r > 0xFFFFFFFFu ? 0xFFFFFFFFu : (uint32_t)r;
 }
 
@@ -149,15 +177,39 @@ fm_scale_t fm_scale_make(uint64_t num, uint64_t den, unsigned pre)
     return s;
 }
 
+/* fm_rshift_round64(p, n) for |p| <= 2^62, n in 1..62, on 32-bit words
+ * (a general 64-bit variable shift is ~25 Thumb-2 instructions). */
+static inline int32_t fm_rshift_round_s62(int64_t p, unsigned n)
+{
+    int32_t hi = (int32_t)(p >> 32);
+    if (n >= 32) {
+        /* the low word cannot change floor((p + 2^(n-1)) / 2^n) except
+         * through the rounding bit at n = 32; |hi| < 2^30 so no overflow */
+        if (n == 32) return hi + (int32_t)((uint32_t)p >> 31);
+        return (hi + ((int32_t)1 << (n - 33))) >> (n - 32);
+    }
+    int64_t q = p + (int64_t)((uint32_t)1 << (n - 1));
+    uint32_t lo = (uint32_t)q;
+    hi = (int32_t)(q >> 32);
+    uint32_t r = (lo >> n) | ((uint32_t)hi << (32 - n));
+    /* fits in int32 iff the bits above 32 are the sign extension of r */
+    if ((hi >> n) != ((int32_t)r >> 31)) return hi < 0 ? INT32_MIN : INT32_MAX;
+    return (int32_t)r;
+}
+
 int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta)
 {
+    int n = s->sh - delta;
+    /* Per-tick case (x and m in int32, a right shift): one 32x32->64
+     * multiply (SMULL) and the rounding shift; same result as below. */
+    if (x == (int32_t)x && s->m == (int32_t)s->m && n > 0 && n <= 62)
+        return fm_rshift_round_s62((int64_t)(int32_t)x * (int32_t)s->m, (unsigned)n);
     /* Callers keep |x| < 2^32; clamp anyway so no input can overflow the
      * product (m < 2^31): the result then saturates like any other. */
     const int64_t xmax = ((int64_t)1 << 32) - 1;
     if (x > xmax) x = xmax;
     if (x < -xmax) x = -xmax;
     int64_t p = x * s->m;
-    int n = s->sh - delta;
     if (n <= 0) {
         /* a scale above 2^31 x 2^delta would be needed: saturate */
         int64_t lim = INT32_MAX;

@@ -22,25 +22,52 @@ void sd_foc_reset(sd_foc_t *f)
     f->duty_q15[0] = f->duty_q15[1] = f->duty_q15[2] = 16384;
 }
 
+/* Inputs inside +-2^29 (all real currents and voltages, by orders of
+ * magnitude) take 32-bit paths with 32x32->64 multiplies and no saturation
+ * (none can occur there); anything larger takes the general 64-bit form.
+ * Both give the same result wherever both are defined. */
+#define FOC_FAST_LIM ((int32_t)1 << 29)
+static inline int fits29(int32_t v) { return v > -FOC_FAST_LIM && v < FOC_FAST_LIM; }
+
+/* (p + 2^(n-1)) >> n for |p| < 2^61, no saturation needed by the caller. */
+static inline int32_t rnd_shift(int64_t p, unsigned n)
+{
+    return (int32_t)((p + ((int64_t)1 << (n - 1))) >> n);
+}
+
 void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
 {
     /* ia + ib + ic = 0: alpha = ia, beta = (ia + 2 ib)/sqrt(3) */
     *alpha = ia;
-    *beta = fm_rshift_round64(((int64_t)ia + 2 * (int64_t)ib) * INV_SQRT3_Q16, 16);
+    if (fits29(ia) && fits29(ib))
+        *beta = rnd_shift((int64_t)(ia + 2 * ib) * INV_SQRT3_Q16, 16);
+    else
+        *beta = fm_rshift_round64(((int64_t)ia + 2 * (int64_t)ib) * INV_SQRT3_Q16, 16);
 }
 
-/* Park and inverse Park on a precomputed sin/cos pair (Q15): the FOC step
- * evaluates the trigonometry once per tick. */
-static void park_sc(int64_t alpha, int64_t beta, int64_t s, int64_t c, int32_t *d, int32_t *q)
+/* Park and inverse Park on a precomputed sin/cos pair (Q15, |s|, |c| <= 32767):
+ * the FOC step evaluates the trigonometry once per tick. With both inputs
+ * inside +-2^29 the sums stay below 2^45 and the results below 2^30. */
+static void park_sc(int32_t alpha, int32_t beta, int32_t s, int32_t c, int32_t *d, int32_t *q)
 {
-    *d = fm_rshift_round64(alpha * c + beta * s, 15);
-    *q = fm_rshift_round64(beta * c - alpha * s, 15);
+    if (fits29(alpha) && fits29(beta)) {
+        *d = rnd_shift((int64_t)alpha * c + (int64_t)beta * s, 15);
+        *q = rnd_shift((int64_t)beta * c - (int64_t)alpha * s, 15);
+    } else {
+        *d = fm_rshift_round64((int64_t)alpha * c + (int64_t)beta * s, 15);
+        *q = fm_rshift_round64((int64_t)beta * c - (int64_t)alpha * s, 15);
+    }
 }
 
-static void inv_park_sc(int64_t d, int64_t q, int64_t s, int64_t c, int32_t *alpha, int32_t *beta)
+static void inv_park_sc(int32_t d, int32_t q, int32_t s, int32_t c, int32_t *alpha, int32_t *beta)
 {
-    *alpha = fm_rshift_round64(d * c - q * s, 15);
-    *beta = fm_rshift_round64(d * s + q * c, 15);
+    if (fits29(d) && fits29(q)) {
+        *alpha = rnd_shift((int64_t)d * c - (int64_t)q * s, 15);
+        *beta = rnd_shift((int64_t)d * s + (int64_t)q * c, 15);
+    } else {
+        *alpha = fm_rshift_round64((int64_t)d * c - (int64_t)q * s, 15);
+        *beta = fm_rshift_round64((int64_t)d * s + (int64_t)q * c, 15);
+    }
 }
 
 void sd_park(int32_t alpha, int32_t beta, uint16_t theta, int32_t *d, int32_t *q)
@@ -53,8 +80,30 @@ void sd_inv_park(int32_t d, int32_t q, uint16_t theta, int32_t *alpha, int32_t *
     inv_park_sc(d, q, fm_sin_q15(theta), fm_cos_q15(theta), alpha, beta);
 }
 
+/* duty = 1/2 + v / vbus in Q15: v * 2^40/vbus / 2^25, clamped to [0, 32768] */
+static inline uint16_t duty_of(int64_t v, uint32_t inv_vbus_q40)
+{
+    int64_t dq = 16384 + ((v * (int64_t)inv_vbus_q40 + ((int64_t)1 << 24)) >> 25);
+    return (uint16_t)fm_clamp64(dq, 0, 32768);
+}
+
 void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
 {
+    if (fits29(valpha_mv) && fits29(vbeta_mv)) {
+        /* |va|, |vb|, |vc| < 1.5 * 2^29 and the offset below that: 32 bits */
+        int32_t va = valpha_mv;
+        int32_t bb = rnd_shift((int64_t)vbeta_mv * SQRT3_2_Q16, 16);
+        int32_t vb = -(va >> 1) + bb;
+        int32_t vc = -(va >> 1) - bb;
+        int32_t mx = va > vb ? va : vb, mn = va < vb ? va : vb;
+        if (vc > mx) mx = vc;
+        if (vc < mn) mn = vc;
+        int32_t off = -((mx + mn) >> 1);    /* zero-sequence injection centres the vector */
+        duty_q15[0] = duty_of(va + off, inv_vbus_q40);
+        duty_q15[1] = duty_of(vb + off, inv_vbus_q40);
+        duty_q15[2] = duty_of(vc + off, inv_vbus_q40);
+        return;
+    }
     int64_t va = valpha_mv;
     int64_t bb = fm_rshift_round64((int64_t)vbeta_mv * SQRT3_2_Q16, 16);
     int64_t vb = -(va >> 1) + bb;
@@ -62,13 +111,10 @@ void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16
     int64_t mx = va > vb ? va : vb, mn = va < vb ? va : vb;
     if (vc > mx) mx = vc;
     if (vc < mn) mn = vc;
-    int64_t off = -((mx + mn) >> 1);        /* zero-sequence injection centres the vector */
-    int64_t v[3] = { va + off, vb + off, vc + off };
-    for (int k = 0; k < 3; k++) {
-        /* duty = 1/2 + v / vbus in Q15: v * 2^40/vbus / 2^25 */
-        int64_t dq = 16384 + ((v[k] * (int64_t)inv_vbus_q40 + ((int64_t)1 << 24)) >> 25);
-        duty_q15[k] = (uint16_t)fm_clamp64(dq, 0, 32768);
-    }
+    int64_t off = -((mx + mn) >> 1);
+    duty_q15[0] = duty_of(va + off, inv_vbus_q40);
+    duty_q15[1] = duty_of(vb + off, inv_vbus_q40);
+    duty_q15[2] = duty_of(vc + off, inv_vbus_q40);
 }
 
 void sd_circle_limits(int32_t vd_mv, int32_t vmax_mv, int32_t *vq_max_mv)
@@ -81,7 +127,7 @@ void sd_foc_step(sd_foc_t *f, int32_t ia_ma, int32_t ib_ma, uint16_t theta_e,
                  int32_t vbus_mv, uint32_t inv_vbus_q40,
                  int32_t id_ref_ma, int32_t iq_ref_ma)
 {
-    int64_t s = fm_sin_q15(theta_e), c = fm_cos_q15(theta_e);
+    int32_t s = fm_sin_q15(theta_e), c = fm_cos_q15(theta_e);
     sd_clarke(ia_ma, ib_ma, &f->ialpha_ma, &f->ibeta_ma);
     park_sc(f->ialpha_ma, f->ibeta_ma, s, c, &f->id_ma, &f->iq_ma);
 

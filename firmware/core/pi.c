@@ -29,21 +29,25 @@ int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
     if (lo > hi) lo = hi;
     err = fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
     int32_t p = fm_mul_q16(pi->kp_q16, err);
-    int64_t lo_q32 = (int64_t)lo * 4294967296LL;
-    int64_t hi_q32 = (int64_t)hi * 4294967296LL;
     /* Conditional integration: freeze while the last output sat at a limit
      * and the error would drive it further out. */
     int freeze = pi->saturated && ((pi->out >= hi && err > 0) || (pi->out <= lo && err < 0));
-    if (!freeze) {
-        /* |err| <= 2^29, ki_t_q32 < 2^33, |integ| <= 2^61: sum < 2^63 */
-        int64_t inc = pi->ki_t_q32 * (int64_t)err;
-        pi->integ_q32 = fm_clamp64(pi->integ_q32 + inc, lo_q32, hi_q32);
-    } else {
-        pi->integ_q32 = fm_clamp64(pi->integ_q32, lo_q32, hi_q32);
-    }
-    int64_t u = (int64_t)p + ((pi->integ_q32 + ((int64_t)1 << 31)) >> 32);
-    int64_t uc = fm_clamp64(u, lo, hi);
-    pi->saturated = (uc != u);
-    pi->out = (int32_t)uc;
-    return pi->out;
+    int64_t integ = pi->integ_q32;
+    /* |err| <= 2^29, ki_t_q32 < 2^33, |integ| <= 2^61: sum < 2^63 */
+    if (!freeze) integ += pi->ki_t_q32 * (int64_t)err;
+    /* Clamp to [lo, hi] in Q32 on the integer part (the high word): the
+     * same result as comparing against lo*2^32 and hi*2^32 in 64 bits. */
+    int32_t ih = (int32_t)(integ >> 32);
+    if (ih < lo) integ = (int64_t)lo * 4294967296LL;
+    else if (ih > hi || (ih == hi && (uint32_t)integ != 0u)) integ = (int64_t)hi * 4294967296LL;
+    pi->integ_q32 = integ;
+    int32_t iq = (int32_t)((integ + ((int64_t)1 << 31)) >> 32);      /* in [lo, hi] */
+    /* u = clamp(p + iq, lo, hi) without a 64-bit sum: hi - iq and lo - iq
+     * lie in [-2^30, 2^30] */
+    int32_t u;
+    if (p > hi - iq) { u = hi; pi->saturated = 1; }
+    else if (p < lo - iq) { u = lo; pi->saturated = 1; }
+    else { u = p + iq; pi->saturated = 0; }
+    pi->out = u;
+    return u;
 }

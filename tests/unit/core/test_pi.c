@@ -1,5 +1,6 @@
 #include "core_test.h"
 #include "pi.h"
+#include "fixmath.h"
 
 static void test_proportional_and_integral(void)
 {
@@ -67,6 +68,61 @@ static void test_slow_integration_not_lost(void)
     TEST_ASSERT_INT_WITHIN(1, 2, u);
 }
 
+/* The step as first written (64-bit clamps throughout): the optimised
+ * sd_pi_step must give the same output, state and flag on every step. */
+static int32_t ref_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
+{
+    lo = fm_clamp32(lo, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
+    hi = fm_clamp32(hi, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
+    if (lo > hi) lo = hi;
+    err = fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
+    int32_t p = fm_mul_q16(pi->kp_q16, err);
+    int64_t lo_q32 = (int64_t)lo * 4294967296LL;
+    int64_t hi_q32 = (int64_t)hi * 4294967296LL;
+    int freeze = pi->saturated && ((pi->out >= hi && err > 0) || (pi->out <= lo && err < 0));
+    if (!freeze) pi->integ_q32 = fm_clamp64(pi->integ_q32 + pi->ki_t_q32 * (int64_t)err, lo_q32, hi_q32);
+    else pi->integ_q32 = fm_clamp64(pi->integ_q32, lo_q32, hi_q32);
+    int64_t u = (int64_t)p + ((pi->integ_q32 + ((int64_t)1 << 31)) >> 32);
+    int64_t uc = fm_clamp64(u, lo, hi);
+    pi->saturated = (uc != u);
+    pi->out = (int32_t)uc;
+    return pi->out;
+}
+
+static uint32_t rng_state = 12345u;
+static int32_t rnd_range(int32_t lo, int32_t hi)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 17;
+    rng_state ^= rng_state << 5;
+    return lo + (int32_t)(rng_state % (uint32_t)(hi - lo + 1));
+}
+
+static void test_matches_64bit_reference(void)
+{
+    /* gains from tiny to the caps, errors and limits from small to beyond
+     * the clamps (so both saturation paths and the freeze are exercised) */
+    static const int32_t kps[] = { 0, 4688, 3603030, 65536, INT32_MAX };
+    static const int32_t kis[] = { 0, 736384, 749430195, 65536, INT32_MAX };
+    for (unsigned g = 0; g < 5; g++) {
+        sd_pi_t a, b;
+        sd_pi_init(&a, kps[g], kis[g], g == 4 ? 1000000u : 50u);
+        b = a;
+        for (int k = 0; k < 40000; k++) {
+            int big = (k / 2000) % 3;
+            int32_t span = big == 0 ? 2000 : (big == 1 ? 400000 : INT32_MAX / 2);
+            int32_t err = rnd_range(-span, span);
+            int32_t hi = rnd_range(-span / 8, span);
+            int32_t lo = (k & 1) ? -hi : rnd_range(-span, span / 8);
+            int32_t ua = sd_pi_step(&a, err, lo, hi);
+            int32_t ub = ref_pi_step(&b, err, lo, hi);
+            TEST_ASSERT_EQUAL_INT32(ub, ua);
+            TEST_ASSERT_EQUAL_INT64(b.integ_q32, a.integ_q32);
+            TEST_ASSERT_EQUAL_UINT8(b.saturated, a.saturated);
+        }
+    }
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -76,5 +132,6 @@ int main(void)
     RUN_TEST(test_limits_inverted_and_huge);
     RUN_TEST(test_negative_gains_rejected_to_zero_ki);
     RUN_TEST(test_slow_integration_not_lost);
+    RUN_TEST(test_matches_64bit_reference);
     return UNITY_END();
 }
