@@ -5,6 +5,8 @@
 #define BP_RN_INV_Q24   167772      /* 1/R_N = 0.01 in Q24 */
 #define BP_IN_CLAMP_Q24 (4 * FM_Q24_ONE)
 #define BP_W_CLAMP_Q24  (64 * FM_Q24_ONE)
+#define BP_ACC_CLAMP_Q16 ((int32_t)1 << 30)  /* accumulator bound: 16384 rad/s */
+#define BP_SCALE_MAX_Q16 ((int32_t)1 << 28)  /* gain scale bound: 4096 */
 #define BP_UN_RAD_S     100         /* U_N: speed scale of the learning signal, rad/s */
 
 uint32_t sd_xorshift32(uint32_t *state)
@@ -23,7 +25,8 @@ void sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16, i
                    uint32_t seed, uint32_t dt_us, uint32_t d_filter_us)
 {
     for (int l = 0; l < SD_BP_NOUT; l++) {
-        b->scale_q16[l] = scale_q16[l] < 0 ? 0 : scale_q16[l];
+        /* <= 4096 (rad/s)/rad keeps every product of the increment below 2^60 */
+        b->scale_q16[l] = fm_clamp32(scale_q16[l], 0, BP_SCALE_MAX_Q16);
         b->scale_n_q16[l] = b->scale_q16[l] / BP_UN_RAD_S;      /* init time: division allowed */
     }
     b->eta_q24 = fm_sat32((int64_t)eta_q16 * 256);
@@ -65,6 +68,7 @@ void sd_bppid_restart(sd_bppid_t *b, int32_t u0_q16, int32_t e0_q16, int32_t d0_
     b->d1_q16 = d0_q16;
     b->y1_q16 = 0;
     b->u_q16 = u0_q16;
+    b->acc_q16 = u0_q16;
     b->primed = 0;
 }
 
@@ -96,6 +100,7 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
         net2[i] = fm_rshift_round64(acc, 24);
         b->o2_q24[i] = fm_tanh_q16(net2[i] >> 8) * 256;
     }
+    int32_t kp1 = b->k_q16[0], kd1 = b->k_q16[2];   /* gains of step k-1 */
     int32_t gp[SD_BP_NOUT];                  /* g'(net3) = g (1 - g), Q24 */
     for (int l = 0; l < SD_BP_NOUT; l++) {
         int64_t acc = 0;
@@ -107,18 +112,28 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
         gp[l] = (int32_t)(((int64_t)g * (FM_Q16_ONE - g)) >> 8);
     }
 
-    /* incremental PID */
+    /* incremental PID, gain-consistent: u_k = u_{k-1} + (Kp_k e_k - Kp_{k-1} e_{k-1})
+     * + Ki_k T e_k + (Kd_k d_k - Kd_{k-1} d_{k-1}). With constant gains this is the
+     * paper's Kp de + Ki T e + Kd dd; with gains that change every step the plain
+     * form would integrate sum(Kp_j de_j) != Kp_k e_k into a drifting offset. */
     int32_t de = fm_sub_sat(e, b->e1_q16);
     b->d1_q16 = b->d_q16;
     b->d_q16 = sd_dfilter_step(b->d_q16, de, b->fs_q8, b->beta_q16);
     int32_t dd = fm_sub_sat(b->d_q16, b->d1_q16);
     int32_t et24 = fm_sat32(((int64_t)e * b->t_q32) >> 24);          /* T e, rad s Q24 */
+    /* the accumulator keeps its integral when the output clamps (clamping the
+     * state itself dropped part of it at every saturation: a lasting offset on
+     * the legs that reach the speed clamp); anti-windup as in pid.c: no
+     * integral increment while the output is held at the clamp in e's direction */
+    int freeze = (b->acc_q16 >= umax && e > 0) || (b->acc_q16 <= -umax && e < 0);
     /* Ki T e in Q32 as in pid.c (T e in Q16 would be a few LSB only) */
-    int64_t ki_t_e = ((((int64_t)b->k_q16[1] * e) >> 16) * (b->t_q32 >> 8)) >> 8;
+    int64_t ki_t_e = freeze ? 0 : ((((int64_t)b->k_q16[1] * e) >> 16) * (b->t_q32 >> 8)) >> 8;
     /* one rounding for the sum: truncating each term would bias the running sum
      * (the incremental form integrates its rounding errors) */
-    int64_t du = ((int64_t)b->k_q16[0] * de + ki_t_e + (int64_t)b->k_q16[2] * dd + 32768) >> 16;
-    int32_t u = (int32_t)fm_clamp64((int64_t)b->u_q16 + du, -umax, umax);
+    int64_t du = ((int64_t)b->k_q16[0] * e - (int64_t)kp1 * b->e1_q16 + ki_t_e
+                  + (int64_t)b->k_q16[2] * b->d_q16 - (int64_t)kd1 * b->d1_q16 + 32768) >> 16;
+    b->acc_q16 = (int32_t)fm_clamp64((int64_t)b->acc_q16 + du, -BP_ACC_CLAMP_Q16, BP_ACC_CLAMP_Q16);
+    int32_t u = fm_clamp32(b->acc_q16, -umax, umax);
 
     /* learning (eqs. 36-43) */
     if (b->learn) {

@@ -8,8 +8,17 @@
  * With scale = 2 x the PID gains and small initial output weights, the initial
  * gains sit near the PID's (g ~ 0.5).
  *
- * Incremental PID at period T with the filtered derivative d of pid.h:
- *   u_k = clamp(u_{k-1} + Kp (e_k - e_{k-1}) + Ki T e_k + Kd (d_k - d_{k-1}), +-u_max)
+ * Incremental PID at period T with the filtered derivative d of pid.h, written
+ * so that the accumulated output stays consistent when the gains change:
+ *   a_k = a_{k-1} + (Kp_k e_k - Kp_{k-1} e_{k-1}) + Ki_k T e_k + (Kd_k d_k - Kd_{k-1} d_{k-1})
+ *   u_k = clamp(a_k, +-u_max)
+ * With constant gains the increment is the paper's Kp de + Ki T e + Kd dd; with
+ * gains that move every step, a_k stays Kp_k e_k + sum(Ki_j T e_j) + Kd_k d_k
+ * (the plain form accumulates sum(Kp_j de_j), which drifts from Kp_k e_k into a
+ * lasting offset). The clamp acts on the output, not on the state a (clamping
+ * the state dropped integral at every saturation); anti-windup as in pid.c: the
+ * Ki T e term is skipped while a is at/over the clamp in e's direction; a is
+ * bounded to +-2^14 rad/s. Gain scales are clamped to [0, 4096].
  * Learning (after u_k) on the normalised error e/E_N and command u/U_N (U_N = 100
  * rad/s), E = (e/E_N)^2/2, sgn = sgn(y_k - y_{k-1}) * sgn(u_k - u_{k-1}):
  *   du/dK = [e_k - e_{k-1}, T e_k, d_k - d_{k-1}]
@@ -44,7 +53,8 @@ typedef struct sd_bppid {
     int32_t fs_q8, beta_q16;             /* derivative filter (pid.h) */
     int32_t e1_q16, d_q16, d1_q16;
     int32_t y1_q16;
-    int32_t u_q16;                       /* u_{k-1} */
+    int32_t u_q16;                       /* u_{k-1} (clamped output) */
+    int32_t acc_q16;                     /* accumulated incremental sum (unclamped state) */
     uint32_t seed;
     uint8_t primed;                      /* y_{k-1} valid */
     uint8_t learn;                       /* 1 = update weights (default) */

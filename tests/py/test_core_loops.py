@@ -11,6 +11,7 @@ from stilldeck_emu.reference import loop
 SPEED_IQ_BOUND_MA = 3
 PID_U_BOUND = 0.005                # rad/s
 BP_GAIN_BOUND = (0.1, 0.01, 0.005) # Kp, Ki, Kd absolute, open-loop 20 s random sequence
+BP_U_BOUND = 0.1                   # rad/s, BP-PID output in the same run
 CL_POS_BOUND_UM = (5.0, 5.0)       # closed loop 10 s, |act_C - act_float|: PID, BP-PID
 CL_GAIN_BOUND = (0.3, 0.02, 0.02)  # closed loop 10 s, BP-PID gain trajectories
 
@@ -62,14 +63,14 @@ def test_pid_steps_and_random_sequence():
     assert np.max(np.abs(c - want)) <= PID_U_BOUND
 
 
-def bp_c(r_rad, y_rad, seed=1):
+def bp_c(r_rad, y_rad, seed=1, umax=150.0):
     ffi, lb = lib()
     b = module("bppid")
     lb.sd_host_bppid_init(b, 450 * 65536, 75 * 65536, 15 * 65536, 6554, 19661, seed, 1000, 20000)
     (r, rp), (y, yp) = arr(ffi, "int32_t", np.round(r_rad * Q16)), arr(ffi, "int32_t", np.round(y_rad * Q16))
     u, up = out(ffi, "int32_t", len(r))
     k, kp = out(ffi, "int32_t", 3 * len(r))
-    lb.sd_host_bppid_run(b, len(r), rp, yp, int(150 * Q16), up, kp)
+    lb.sd_host_bppid_run(b, len(r), rp, yp, int(umax * Q16), up, kp)
     w = ffi.new("int32_t[35]")
     lb.sd_host_bppid_weights(b, w)
     return u / Q16, k.reshape(-1, 3) / Q16, np.array(list(w)) / 2**24, r / Q16, y / Q16
@@ -86,21 +87,27 @@ def test_bppid_initial_weights_identical():
 @pytest.mark.timeout(60)
 def test_bppid_gain_trajectories_open_loop_random():
     """20 s at 1 kHz of a sinusoidal reference with a lagging, noisy 'measurement':
-    the fixed-point gains follow the float gains within BP_GAIN_BOUND."""
+    the fixed-point gains follow the float gains within BP_GAIN_BOUND. Open loop
+    (y ignores u) the accumulated output integrates e with nothing pulling it
+    back, so the output clamp is set out of reach: at the clamp sgn(du) = 0
+    stops learning, and the step on which the C and the float leave the clamp
+    may differ by one, after which their learning goes separate ways (the
+    closed loop below includes clamping)."""
     rng = np.random.default_rng(5)
     t = np.arange(20000) * 1e-3
     r = 40.0 * np.sin(2 * np.pi * 0.2 * t)
     y = 40.0 * np.sin(2 * np.pi * 0.2 * (t - 0.004)) + np.cumsum(rng.normal(0, 0.002, t.size))
     y = np.round(y * 16384 / (2 * np.pi)) * (2 * np.pi / 16384)          # encoder quantised
-    u, k, _, rq, yq = bp_c(r, y)
+    u, k, _, rq, yq = bp_c(r, y, umax=1000.0)
     f = ref.BPPID((450, 75, 15), 6554 / Q16, 19661 / Q16, 1, 1e-3, 0.02)
     fk = np.zeros_like(k)
     fu = np.zeros_like(u)
     for i in range(len(rq)):
-        fu[i] = f.step(rq[i], yq[i], 150.0)
+        fu[i] = f.step(rq[i], yq[i], 1000.0)
         fk[i] = f.k
     dev = np.max(np.abs(k - fk), axis=0)
     assert np.all(dev <= BP_GAIN_BOUND), dev
+    assert np.max(np.abs(u - fu)) <= BP_U_BOUND
     assert np.max(np.abs(k[-1] - k[0])) > 10 * BP_GAIN_BOUND[0]        # the gains did move
 
 
@@ -130,3 +137,43 @@ def test_closed_loop_10s_bppid_gain_trajectories(closed_loops):
     for key, bound in zip(("kp", "ki", "kd"), CL_GAIN_BOUND):
         assert np.max(np.abs(c[key] - f[key])) <= bound, key
     assert np.ptp(c["kp"]) > 2 * CL_GAIN_BOUND[0]   # the network adapts during the run
+
+
+# Long closed loop on the motor model (C drive): the regular case's 2.1 s period,
+# 55 mm, whose peak speed (155 rad/s) is above the default speed clamp (150), so
+# the output saturates at every peak. BP-PID (learning on) must stay bounded and
+# track within LONG_RMSE_FACTOR of the fixed PID, with no lasting offset (the
+# plain incremental form drifted: offset 160 um without feed-forward, RMSE 13 %
+# above the PID's with it).
+LONG_T_S = 30.0
+LONG_RMSE_FACTOR = 1.05
+LONG_MEAN_BOUND = (2.0, 10.0)      # |mean e, last 10 s| <= 2 |PID's| + 10 um
+
+
+@pytest.fixture(scope="module")
+def long_loops():
+    res = {}
+    for ff in (True, False):
+        for ctrl in ("pid", "bppid"):
+            spec = loop.LoopSpec(controller=ctrl, t_end=LONG_T_S, amp_um=55000.0, freq_hz=1 / 2.1, feedforward=ff)
+            res[ctrl, ff] = loop.run(spec, "c")
+    return res
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("ff", [True, False], ids=["feedforward", "no-feedforward"])
+def test_long_closed_loop_bppid_bounded_and_not_worse_than_pid(long_loops, ff):
+    pid, bp = long_loops["pid", ff], long_loops["bppid", ff]
+    assert pid["faults"] == 0 and bp["faults"] == 0
+    tp, tb = loop.tracking(pid, 2.0), loop.tracking(bp, 2.0)
+    assert tb["rmse_um"] <= LONG_RMSE_FACTOR * tp["rmse_um"], (tb, tp)
+
+    def mean_last(o):
+        sel = o["t"] >= LONG_T_S - 10.0
+        return float(np.mean(o["ref_um"][sel] - o["act_um"][sel]))
+
+    assert abs(mean_last(bp)) <= LONG_MEAN_BOUND[0] * abs(mean_last(pid)) + LONG_MEAN_BOUND[1]
+    for key, scale in zip(("kp", "ki", "kd"), (450.0, 75.0, 15.0)):
+        g = bp[key][bp["t"] >= 1.0] / scale
+        assert np.all(np.isfinite(g)) and g.min() >= 0.05 and g.max() <= 1.0, key
+    assert np.ptp(bp["kp"]) > 10.0                   # it did learn

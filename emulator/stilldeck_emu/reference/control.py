@@ -16,6 +16,8 @@ BP_EN = 1.0                            # E_N, rad
 BP_UN = 100.0                          # U_N, rad/s
 BP_IN_CLAMP = 4.0
 BP_W_CLAMP = 64.0
+BP_SCALE_MAX = 4096.0                  # gain scale bound (2^28 in Q16)
+BP_ACC_CLAMP = 2.0**14                 # accumulator bound, rad/s (2^30 in Q16)
 
 
 def clamp(x, lo, hi):
@@ -192,7 +194,7 @@ class BPPID:
     """bppid.c: 3-5-3 network (inputs r, y, e + bias) tuning an incremental PID."""
 
     def __init__(self, scales, eta, alpha, seed, dt, tf):
-        self.scale = np.asarray(scales, float)
+        self.scale = np.clip(np.asarray(scales, float), 0.0, BP_SCALE_MAX)
         self.eta, self.alpha, self.seed, self.dt = eta, alpha, seed, dt
         self.beta = dfilter_beta(dt, tf)
         self.learn = True
@@ -209,6 +211,7 @@ class BPPID:
     def restart(self, u0, e0=0.0, d0=0.0):
         self.e1, self.d, self.d1, self.y1 = e0, d0, d0, 0.0
         self.u = u0
+        self.acc = u0
         self.primed = False
 
     def step(self, r, y, umax):
@@ -223,14 +226,20 @@ class BPPID:
         net3 = self.w3 @ o2
         gv = 0.5 * (1.0 + np.tanh(net3))
         self.gv = gv
+        k1 = self.k                    # gains of step k-1
         self.k = self.scale * gv
         de = e - self.e1
         self.d1 = self.d
         self.d = self.beta * self.d + (1 - self.beta) * de / self.dt
         dd = self.d - self.d1
         et = self.dt * e
-        du = self.k[0] * de + self.k[1] * et + self.k[2] * dd
-        u = clamp(self.u + du, -umax, umax)
+        # gain-consistent increment: Delta(Kp e) + Ki T e + Delta(Kd d) (== the
+        # paper's Kp de + Ki T e + Kd dd while the gains are constant)
+        freeze = (self.acc >= umax and e > 0) or (self.acc <= -umax and e < 0)
+        du = (self.k[0] * e - k1[0] * self.e1 + (0.0 if freeze else self.k[1] * et)
+              + self.k[2] * self.d - k1[2] * self.d1)
+        self.acc = clamp(self.acc + du, -BP_ACC_CLAMP, BP_ACC_CLAMP)
+        u = clamp(self.acc, -umax, umax)
         if self.learn:
             s = np.sign(y - self.y1) * np.sign(u - self.u)
             dudk = np.array([de, et, dd])

@@ -138,6 +138,122 @@ static void test_learning_moves_gains(void)
     TEST_ASSERT_EQUAL_MEMORY(c.w2_q24, b.w2_q24, sizeof c.w2_q24);
 }
 
+static void test_gain_changes_keep_accumulated_u_consistent(void)
+{
+    /* gains that change every step (output weights rewritten each step, no
+     * learning): u_k must stay Kp_k e_k + sum(Ki_j T e_j) + Kd_k d_k. The plain
+     * incremental form sum(Kp_j de_j) drifted away from it (offset on the legs) */
+    sd_bppid_t b;
+    init(&b, 4);
+    b.learn = 0;
+    uint32_t st = 99;
+    double integ = 0, worst = 0;
+    for (int k = 0; k < 5000; k++) {
+        for (int l = 0; l < SD_BP_NOUT; l++)
+            for (int i = 0; i < SD_BP_NHID; i++)
+                b.w3_q24[l][i] = (int32_t)(sd_xorshift32(&st) >> 8) - (1 << 23);   /* +-0.5 */
+        double e = 0.3 * sin(k * 0.02) + 0.05 * sin(k * 0.31);
+        int32_t u = sd_bppid_step(&b, Q16(e), 0, Q16(150));
+        double kp = b.k_q16[0] / 65536.0, ki = b.k_q16[1] / 65536.0, kd = b.k_q16[2] / 65536.0;
+        integ += ki * 1e-3 * (b.e1_q16 / 65536.0);
+        double want = kp * b.e1_q16 / 65536.0 + integ + kd * b.d_q16 / 65536.0;
+        if (fabs(u / 65536.0 - want) > worst) worst = fabs(u / 65536.0 - want);
+    }
+    TEST_ASSERT_TRUE(worst < 0.01);
+}
+
+static void test_output_clamp_keeps_integral(void)
+{
+    /* frozen network == PID gains: through an error spike that holds the output
+     * at the clamp, BP-PID and the positional PID (integral frozen while
+     * clamped) must come out with the same output; clamping the incremental
+     * state lost Kp e_peak of integral for good */
+    sd_bppid_t b;
+    sd_pid_t p;
+    init(&b, 9);
+    b.learn = 0;
+    memset(b.w3_q24, 0, sizeof b.w3_q24);
+    sd_pid_init(&p, 225 * 65536, (int32_t)(37.5 * 65536), (int32_t)(7.5 * 65536), 1000, 20000);
+    int32_t ub = 0, up = 0, worst_after = 0;
+    for (int k = 0; k < 3000; k++) {
+        double e = 0.02 + (k >= 1000 && k < 1050 ? 0.8 : 0.0);         /* 180 rad/s of Kp e > 150 */
+        ub = sd_bppid_step(&b, Q16(e), 0, Q16(150));
+        up = sd_pid_step(&p, Q16(e), Q16(150));
+        if (k == 1020) TEST_ASSERT_EQUAL_INT32(Q16(150), ub);          /* held at the clamp */
+        if (k > 1200 && abs(ub - up) > worst_after) worst_after = abs(ub - up);
+    }
+    TEST_ASSERT_TRUE(worst_after <= Q16(0.01));
+    /* a stuck axis (error that never goes) leaves the accumulator bounded */
+    for (int k = 0; k < 200000; k++) ub = sd_bppid_step(&b, Q16(50), 0, Q16(150));
+    TEST_ASSERT_EQUAL_INT32(Q16(150), ub);
+    TEST_ASSERT_TRUE(b.acc_q16 <= Q16(150) + Q16(225 * 50.0) + Q16(200));
+}
+
+/* 60 s closed loop on a speed-commanded axis: y' = the speed reference
+ * (u + feed-forward, clamped at the drive's top speed) through a 3 ms lag,
+ * the reference a 0.476 Hz sine (the regular case) whose peak speed is above
+ * the clamp, so the output saturates at every peak. BP-PID with learning
+ * must stay within 10 % of the fixed PID's RMS error, keep its mean error
+ * small, and keep its gains and weights inside their ranges. */
+typedef struct { double rms, mean_last, kmin[3], kmax[3], wmax; } run60_t;
+
+static run60_t run60(int bp, int ff)
+{
+    sd_bppid_t b;
+    sd_pid_t p;
+    init(&b, 1);
+    sd_pid_init(&p, 225 * 65536, (int32_t)(37.5 * 65536), (int32_t)(7.5 * 65536), 1000, 20000);
+    const double w = 2 * PI_D / 2.1, amp = 55.0, vmax = 150.0, tau = 0.003, T = 1e-3;
+    double y = 0, v = 0, s2 = 0, sm = 0;
+    int n2 = 0, nm = 0;
+    run60_t r = { 0, 0, { 1e9, 1e9, 1e9 }, { 0, 0, 0 }, 0 };
+    for (int k = 0; k < 60000; k++) {
+        double t = k * T, ref = amp * sin(w * t), vff = ff ? amp * w * cos(w * t) : 0.0;
+        int32_t u = bp ? sd_bppid_step(&b, Q16(ref), Q16(y), Q16(vmax))
+                       : sd_pid_step(&p, Q16(ref - y), Q16(vmax));
+        double cmd = u / 65536.0 + vff;
+        cmd = cmd > vmax ? vmax : (cmd < -vmax ? -vmax : cmd);
+        for (int j = 0; j < 10; j++) {                                  /* plant at 10 kHz */
+            v += (cmd - v) * (T / 10) / tau;
+            y += v * T / 10;
+        }
+        double e = amp * sin(w * (t + T)) - y;
+        if (t >= 5.0) { s2 += e * e; n2++; }
+        if (t >= 50.0) { sm += e; nm++; }
+        if (bp && t >= 1.0)
+            for (int l = 0; l < 3; l++) {
+                double kk = b.k_q16[l] / 65536.0;
+                if (kk < r.kmin[l]) r.kmin[l] = kk;
+                if (kk > r.kmax[l]) r.kmax[l] = kk;
+            }
+    }
+    for (int i = 0; i < SD_BP_NHID; i++) {
+        for (int j = 0; j < SD_BP_NIN; j++) if (fabs(b.w2_q24[i][j] / 16777216.0) > r.wmax) r.wmax = fabs(b.w2_q24[i][j] / 16777216.0);
+        for (int l = 0; l < SD_BP_NOUT; l++) if (fabs(b.w3_q24[l][i] / 16777216.0) > r.wmax) r.wmax = fabs(b.w3_q24[l][i] / 16777216.0);
+    }
+    r.rms = sqrt(s2 / n2);
+    r.mean_last = sm / nm;
+    return r;
+}
+
+static void test_long_run_60s_bounded_and_not_worse_than_pid(void)
+{
+    for (int ff = 0; ff <= 1; ff++) {
+        run60_t pid = run60(0, ff), bp = run60(1, ff);
+        printf("bppid 60 s %s: rms PID %.4f BP %.4f rad, mean(last 10 s) PID %.4f BP %.4f rad, "
+               "Kp %.1f..%.1f Ki %.2f..%.2f Kd %.2f..%.2f, |w| <= %.2f\n", ff ? "feed-forward" : "no feed-forward",
+               pid.rms, bp.rms, pid.mean_last, bp.mean_last, bp.kmin[0], bp.kmax[0], bp.kmin[1], bp.kmax[1],
+               bp.kmin[2], bp.kmax[2], bp.wmax);
+        TEST_ASSERT_TRUE(bp.rms <= 1.10 * pid.rms);
+        TEST_ASSERT_TRUE(fabs(bp.mean_last) <= 2.0 * fabs(pid.mean_last) + 0.01);
+        for (int l = 0; l < 3; l++) {
+            double sc = SC[l] / 65536.0;
+            TEST_ASSERT_TRUE(bp.kmin[l] >= 0.05 * sc && bp.kmax[l] <= sc);
+        }
+        TEST_ASSERT_TRUE(bp.wmax < 16.0);                               /* far inside the +-64 clamp */
+    }
+}
+
 static void test_xorshift_known_sequence(void)
 {
     uint32_t s = 1;
@@ -155,6 +271,9 @@ int main(void)
     RUN_TEST(test_frozen_network_equals_positional_pid);
     RUN_TEST(test_output_clamp_and_weights_bounded);
     RUN_TEST(test_learning_moves_gains);
+    RUN_TEST(test_gain_changes_keep_accumulated_u_consistent);
+    RUN_TEST(test_output_clamp_keeps_integral);
+    RUN_TEST(test_long_run_60s_bounded_and_not_worse_than_pid);
     RUN_TEST(test_xorshift_known_sequence);
     return UNITY_END();
 }
