@@ -82,7 +82,8 @@ def main(argv):
             parsed = text
         records.append({"name": name, "argv": cmd if cmd[0].startswith("!") else ["stilldeck"] + bus + cmd, "rc": rc, "out": parsed,
                         "seconds": round(time.monotonic() - t0, 2)})
-        print(f"guest_batch: stilldeck {' '.join(cmd)}: exit {rc} ({records[-1]['seconds']} s) "
+        label = " ".join(cmd) if cmd[0].startswith("!") else "stilldeck " + " ".join(cmd)
+        print(f"guest_batch: {label}: exit {rc} ({records[-1]['seconds']} s) "
               f"{text.strip()[:160]}", flush=True)
         worst = max(worst, rc)
     with open(out_json, "w") as f:
