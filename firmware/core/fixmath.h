@@ -98,6 +98,37 @@ typedef struct fm_scale {
 fm_scale_t fm_scale_make(uint64_t num, uint64_t den, unsigned pre);
 /* round(x * scale * 2^delta), saturated to int32 (x itself is clamped to
  * |x| < 2^32 first, so any input is defined). */
-int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta);
+int32_t fm_scale_apply_general(int64_t x, const fm_scale_t *s, int delta);
+
+/* fm_rshift_round64(p, n) for |p| <= 2^62, n in 1..62, on 32-bit words
+ * (a general 64-bit variable shift is ~25 Thumb-2 instructions). */
+static inline int32_t fm_rshift_round_s62(int64_t p, unsigned n)
+{
+    int32_t hi = (int32_t)(p >> 32);
+    if (n >= 32) {
+        /* the low word cannot change floor((p + 2^(n-1)) / 2^n) except
+         * through the rounding bit at n = 32; |hi| <= 2^30: no overflow */
+        if (n == 32) return hi + (int32_t)((uint32_t)p >> 31);
+        return (hi + ((int32_t)1 << (n - 33))) >> (n - 32);
+    }
+    int64_t q = p + (int64_t)((uint32_t)1 << (n - 1));
+    uint32_t lo = (uint32_t)q;
+    hi = (int32_t)(q >> 32);
+    uint32_t r = (lo >> n) | ((uint32_t)hi << (32 - n));
+    /* fits in int32 iff the bits above 32 are the sign extension of r */
+    if ((hi >> n) != ((int32_t)r >> 31)) return hi < 0 ? INT32_MIN : INT32_MAX;
+    return (int32_t)r;
+}
+
+/* Inline per-tick case (x and m in int32, a right shift): one 32x32->64
+ * multiply (SMULL) and the rounding shift, the same result as the general
+ * function, which takes every other case. */
+static inline int32_t fm_scale_apply(int64_t x, const fm_scale_t *s, int delta)
+{
+    int n = s->sh - delta;
+    if (x == (int32_t)x && s->m == (int32_t)s->m && n > 0 && n <= 62)
+        return fm_rshift_round_s62((int64_t)(int32_t)x * (int32_t)s->m, (unsigned)n);
+    return fm_scale_apply_general(x, s, delta);
+}
 
 #endif

@@ -87,6 +87,17 @@ static inline uint16_t duty_of(int64_t v, uint32_t inv_vbus_q40)
     return (uint16_t)fm_clamp64(dq, 0, 32768);
 }
 
+/* The same duty for inv_vbus_q40 < 2^24 (vbus > 65.5 V) and |v| < 2^31:
+ * with k = inv * 2^7, (v k + 2^31) >> 32 = (v inv + 2^24) >> 25 exactly,
+ * the high word of one 32x32->64 multiply, and it fits in 32 bits. */
+static inline uint16_t duty_of32(int32_t v, int32_t k)
+{
+    int32_t r = (int32_t)(((int64_t)v * k + 0x80000000LL) >> 32);
+    if (r <= -16384) return 0;
+    if (r >= 16384) return 32768;
+    return (uint16_t)(16384 + r);
+}
+
 void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
 {
     if (fits29(valpha_mv) && fits29(vbeta_mv)) {
@@ -99,6 +110,13 @@ void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16
         if (vc > mx) mx = vc;
         if (vc < mn) mn = vc;
         int32_t off = -((mx + mn) >> 1);    /* zero-sequence injection centres the vector */
+        if (inv_vbus_q40 < (1u << 24)) {
+            int32_t k = (int32_t)(inv_vbus_q40 << 7);
+            duty_q15[0] = duty_of32(va + off, k);
+            duty_q15[1] = duty_of32(vb + off, k);
+            duty_q15[2] = duty_of32(vc + off, k);
+            return;
+        }
         duty_q15[0] = duty_of(va + off, inv_vbus_q40);
         duty_q15[1] = duty_of(vb + off, inv_vbus_q40);
         duty_q15[2] = duty_of(vc + off, inv_vbus_q40);
@@ -133,9 +151,10 @@ void sd_foc_step(sd_foc_t *f, int32_t ia_ma, int32_t ib_ma, uint16_t theta_e,
 
     int32_t vmax = vbus_mv > 0 ? fm_mul_q16(vbus_mv, SD_FOC_VMAX_PER_VBUS_Q16) : 0;
     f->vd_mv = sd_pi_step(&f->pi_d, fm_sub_sat(id_ref_ma, f->id_ma), -vmax, vmax);
-    int32_t vq_max;
-    sd_circle_limits(f->vd_mv, vmax, &vq_max);
-    f->vq_mv = sd_pi_step(&f->pi_q, fm_sub_sat(iq_ref_ma, f->iq_ma), -vq_max, vq_max);
+    /* q axis inside the circle: |vq| <= floor(sqrt(vmax^2 - vd^2)), the same
+     * limit as sd_circle_limits, compared on squares unless it binds */
+    int64_t r2 = (int64_t)vmax * vmax - (int64_t)f->vd_mv * f->vd_mv;
+    f->vq_mv = sd_pi_step_circle(&f->pi_q, fm_sub_sat(iq_ref_ma, f->iq_ma), r2);
 
     inv_park_sc(f->vd_mv, f->vq_mv, s, c, &f->valpha_mv, &f->vbeta_mv);
     sd_svpwm(f->valpha_mv, f->vbeta_mv, inv_vbus_q40, f->duty_q15);

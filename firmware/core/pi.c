@@ -51,3 +51,40 @@ int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
     pi->out = u;
     return u;
 }
+
+int32_t sd_pi_step_circle(sd_pi_t *pi, int32_t err, int64_t r2)
+{
+    /* S = floor(sqrt(r2)); for integers a >= 0: a >= S+1 <=> a > sqrt(r2)
+     * <=> a^2 > r2, which turns every comparison with +-S into one with r2.
+     * r2 < 2^58 keeps S below the 2^29 limit clamp (no clamp to mirror). */
+    if (r2 > 0 && r2 < ((int64_t)1 << 58)) {
+        uint64_t ur2 = (uint64_t)r2;
+        int32_t e = fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
+        int freeze = 0;
+        if (pi->saturated) {
+            int64_t o = pi->out;
+            /* out >= S <=> (out + 1)^2 > r2; out <= -S <=> (1 - out)^2 > r2 */
+            if (e > 0 && o >= 0 && (uint64_t)((o + 1) * (o + 1)) > ur2) freeze = 1;
+            if (e < 0 && o <= 0 && (uint64_t)((1 - o) * (1 - o)) > ur2) freeze = 1;
+        }
+        int64_t integ = pi->integ_q32;
+        if (!freeze) integ += pi->ki_t_q32 * (int64_t)e;
+        int64_t ih = integ >> 32;                     /* |ih| < 2^31 */
+        /* the integrator may reach +S (ih >= S) or passes -S (ih < -S) */
+        int bind = ih >= 0 ? (uint64_t)((ih + 1) * (ih + 1)) > ur2 : (uint64_t)(ih * ih) > ur2;
+        if (!bind) {
+            int32_t p = fm_mul_q16(pi->kp_q16, e);
+            int64_t u = (int64_t)p + ((integ + ((int64_t)1 << 31)) >> 32);
+            uint64_t au = (uint64_t)(u < 0 ? -u : u);  /* < 2^32 */
+            if (au * au <= ur2) {                     /* |u| <= S: no output clamp */
+                pi->integ_q32 = integ;
+                pi->out = (int32_t)u;
+                pi->saturated = 0;
+                return pi->out;
+            }
+        }
+    }
+    /* a limit binds (or r2 is out of the fast range): the exact step */
+    int32_t s = r2 > 0 ? (int32_t)fm_isqrt64((uint64_t)r2) : 0;
+    return sd_pi_step(pi, err, -s, s);
+}

@@ -30,5 +30,11 @@ void    sd_pi_init(sd_pi_t *pi, int32_t kp_q16, int32_t ki_q16, uint32_t dt_us);
 void    sd_pi_reset(sd_pi_t *pi);
 /* One step; lo <= hi are the output limits in U (they may change per step). */
 int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi);
+/* The same step with the limits +-floor(sqrt(r2)) (0 when r2 <= 0), the
+ * q-axis voltage left inside the voltage circle: the square root is taken
+ * only when a limit binds (the integrator or the output reaches it);
+ * otherwise every comparison with the limit is done on squares. Result and
+ * state are those of sd_pi_step(pi, err, -S, S), S = fm_isqrt64(r2). */
+int32_t sd_pi_step_circle(sd_pi_t *pi, int32_t err, int64_t r2);
 
 #endif

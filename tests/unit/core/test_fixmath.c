@@ -172,6 +172,135 @@ static void test_scale(void)
     }
 }
 
+/* ---- the per-tick forms against the forms they replaced -------------------- */
+
+static uint64_t xs64 = 88172645463325252ull;
+static uint64_t next64(void)
+{
+    xs64 ^= xs64 << 13;
+    xs64 ^= xs64 >> 7;
+    xs64 ^= xs64 << 17;
+    return xs64;
+}
+
+static int isqrt_ok(uint64_t x)
+{
+    uint32_t r = fm_isqrt64(x);
+    if ((uint64_t)r * r > x) return 0;
+    return r == UINT32_MAX || ((uint64_t)r + 1) * ((uint64_t)r + 1) > x;
+}
+
+static void test_isqrt64_exact_everywhere(void)
+{
+    /* every x below 2^20, powers of two and their neighbours, squares of
+     * random roots and their neighbours at every magnitude, the top end */
+    for (uint64_t x = 0; x < (1u << 20); x++) TEST_ASSERT_TRUE(isqrt_ok(x));
+    for (int b = 0; b < 64; b++) {
+        uint64_t p = (uint64_t)1 << b;
+        TEST_ASSERT_TRUE(isqrt_ok(p));
+        TEST_ASSERT_TRUE(isqrt_ok(p - 1));
+        TEST_ASSERT_TRUE(isqrt_ok(p + 1));
+    }
+    for (int k = 0; k < 300000; k++) {
+        uint64_t z = next64();
+        TEST_ASSERT_TRUE(isqrt_ok(z >> (z & 63)));
+        uint64_t s = (uint32_t)(z >> 32) >> (z & 31);
+        uint64_t q = s * s;
+        TEST_ASSERT_TRUE(isqrt_ok(q));
+        TEST_ASSERT_TRUE(isqrt_ok(q - 1));
+        TEST_ASSERT_TRUE(isqrt_ok(q + 1));
+        TEST_ASSERT_TRUE(isqrt_ok(q + 2 * s));
+    }
+    for (uint64_t s = UINT32_MAX; s > UINT32_MAX - 2000ull; s--) {
+        TEST_ASSERT_TRUE(isqrt_ok(s * s));
+        TEST_ASSERT_TRUE(isqrt_ok(s * s - 1));
+        TEST_ASSERT_TRUE(isqrt_ok(s * s + 2 * s));
+    }
+    TEST_ASSERT_TRUE(isqrt_ok(UINT64_MAX - 1));
+}
+
+/* fm_recip_q40 as first written, in 64-bit words */
+static uint32_t ref_recip_q40(uint32_t x)
+{
+    if (x < 256u) x = 256u;
+    unsigned n = fm_clz32(x);
+    uint64_t m = (uint64_t)x << n;
+    int64_t y = (int64_t)3031741621LL - (int64_t)(((uint64_t)2021161081u * m) >> 32);
+    for (int k = 0; k < 3; k++) {
+        int64_t fy = (int64_t)((m * (uint64_t)y) >> 32);
+        int64_t e = ((int64_t)1 << 30) - fy;
+        y += (y * e) >> 30;
+    }
+    int sh = (int)n - 22;
+    uint64_t r = sh >= 0 ? (uint64_t)y << sh : (uint64_t)y >> (unsigned)(-sh);
+    return r > 0xFFFFFFFFu ? 0xFFFFFFFFu : (uint32_t)r;
+}
+
+static void test_recip_matches_64bit_form(void)
+{
+    for (uint32_t x = 0; x < 2000000u; x++) TEST_ASSERT_EQUAL_UINT32(ref_recip_q40(x), fm_recip_q40(x));
+    for (int k = 0; k < 300000; k++) {
+        uint32_t x = (uint32_t)next64();
+        TEST_ASSERT_EQUAL_UINT32(ref_recip_q40(x), fm_recip_q40(x));
+    }
+    TEST_ASSERT_EQUAL_UINT32(ref_recip_q40(UINT32_MAX), fm_recip_q40(UINT32_MAX));
+    TEST_ASSERT_EQUAL_UINT32(ref_recip_q40(0x80000000u), fm_recip_q40(0x80000000u));
+}
+
+static void test_clz_all_bits(void)
+{
+    for (unsigned b = 0; b < 32; b++) {
+        TEST_ASSERT_EQUAL_UINT(31 - b, fm_clz32((uint32_t)1 << b));
+        TEST_ASSERT_EQUAL_UINT(31 - b, fm_clz32(((uint32_t)1 << b) | 1u));
+        TEST_ASSERT_EQUAL_UINT(31 - b, fm_clz32((uint32_t)0xFFFFFFFFu >> (31 - b)));
+    }
+}
+
+static void test_scale_fast_path_matches_general(void)
+{
+    /* the inline SMULL path against the general 64-bit function, for the
+     * drive's scales, random scales with shifts 1..62 and edge inputs */
+    fm_scale_t sc[40];
+    int nsc = 0;
+    sc[nsc++] = fm_scale_make(20000, 2048, 0);
+    sc[nsc++] = fm_scale_make(450000, 4096, 0);
+    sc[nsc++] = fm_scale_make(26986075409ull, 16384, 32);
+    sc[nsc++] = fm_scale_make(26986075409ull * 1000 * 20000, 16384 * 4, 32);
+    sc[nsc++] = fm_scale_make(1, 2048, 0);
+    sc[nsc++] = fm_scale_make(3, 1, 0);
+    while (nsc < 40) {
+        uint64_t z = next64();
+        sc[nsc++] = fm_scale_make((z >> 24) + 1, ((z & 0xFFFFFF) + 1) << (z % 30), (unsigned)(z >> 58));
+    }
+    static const int64_t edge[] = { 0, 1, -1, 2, -2, INT32_MAX, INT32_MIN, INT32_MAX - 1, INT32_MIN + 1,
+                                    1 << 30, -(1 << 30), 65535, -65536 };
+    for (int i = 0; i < nsc; i++) {
+        for (int delta = -8; delta <= 40; delta++) {
+            for (unsigned e = 0; e < sizeof edge / sizeof edge[0]; e++)
+                TEST_ASSERT_EQUAL_INT32(fm_scale_apply_general(edge[e], &sc[i], delta), fm_scale_apply(edge[e], &sc[i], delta));
+            for (int k = 0; k < 300; k++) {
+                uint64_t z = next64();
+                int64_t x = (int32_t)(uint32_t)z >> (z >> 59);
+                TEST_ASSERT_EQUAL_INT32(fm_scale_apply_general(x, &sc[i], delta), fm_scale_apply(x, &sc[i], delta));
+            }
+        }
+    }
+}
+
+static void test_rshift_round_s62(void)
+{
+    for (int k = 0; k < 200000; k++) {
+        uint64_t z = next64();
+        int64_t p = (int64_t)(int32_t)(uint32_t)z * (int32_t)(uint32_t)(z >> 32);
+        unsigned n = 1 + (unsigned)((z >> 26) % 62);
+        TEST_ASSERT_EQUAL_INT32(fm_rshift_round64(p, n), fm_rshift_round_s62(p, n));
+    }
+    TEST_ASSERT_EQUAL_INT32(fm_rshift_round64((int64_t)1 << 62, 31), fm_rshift_round_s62((int64_t)1 << 62, 31));
+    TEST_ASSERT_EQUAL_INT32(fm_rshift_round64(-((int64_t)1 << 62), 1), fm_rshift_round_s62(-((int64_t)1 << 62), 1));
+    TEST_ASSERT_EQUAL_INT32(fm_rshift_round64(((int64_t)1 << 31) - 1, 32), fm_rshift_round_s62(((int64_t)1 << 31) - 1, 32));
+    TEST_ASSERT_EQUAL_INT32(fm_rshift_round64((int64_t)1 << 31, 32), fm_rshift_round_s62((int64_t)1 << 31, 32));
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -184,5 +313,10 @@ int main(void)
     RUN_TEST(test_wrap);
     RUN_TEST(test_clz);
     RUN_TEST(test_scale);
+    RUN_TEST(test_isqrt64_exact_everywhere);
+    RUN_TEST(test_recip_matches_64bit_form);
+    RUN_TEST(test_clz_all_bits);
+    RUN_TEST(test_scale_fast_path_matches_general);
+    RUN_TEST(test_rshift_round_s62);
     return UNITY_END();
 }

@@ -106,6 +106,65 @@ static void test_zero_vbus_safe(void)
     TEST_ASSERT_EQUAL_INT32(0, f.vq_mv);
 }
 
+/* ---- the 32-bit paths against the 64-bit forms they replaced --------------- */
+
+static int32_t ref_rs(int64_t x, unsigned n) { return fm_rshift_round64(x, n); }
+
+static void ref_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
+{
+    int64_t va = valpha_mv;
+    int64_t bb = ref_rs((int64_t)vbeta_mv * 56756, 16);
+    int64_t vb = -(va >> 1) + bb;
+    int64_t vc = -(va >> 1) - bb;
+    int64_t mx = va > vb ? va : vb, mn = va < vb ? va : vb;
+    if (vc > mx) mx = vc;
+    if (vc < mn) mn = vc;
+    int64_t off = -((mx + mn) >> 1);
+    int64_t v[3] = { va + off, vb + off, vc + off };
+    for (int k = 0; k < 3; k++) {
+        int64_t dq = 16384 + ((v[k] * (int64_t)inv_vbus_q40 + ((int64_t)1 << 24)) >> 25);
+        duty_q15[k] = (uint16_t)fm_clamp64(dq, 0, 32768);
+    }
+}
+
+static uint32_t xs = 2463534242u;
+static int32_t rnd32(void)
+{
+    xs ^= xs << 13;
+    xs ^= xs >> 17;
+    xs ^= xs << 5;
+    return (int32_t)xs;
+}
+
+static void test_fast_paths_match_64bit_forms(void)
+{
+    for (int k = 0; k < 400000; k++) {
+        /* magnitudes from a few units to the full int32 range (both paths) */
+        unsigned sh = (unsigned)(k % 32);
+        int32_t a = rnd32() >> sh, b = rnd32() >> sh;
+        uint16_t th = (uint16_t)rnd32();
+        int64_t s = fm_sin_q15(th), c = fm_cos_q15(th);
+        int32_t x, y;
+        sd_clarke(a, b, &x, &y);
+        TEST_ASSERT_EQUAL_INT32(a, x);
+        TEST_ASSERT_EQUAL_INT32(ref_rs(((int64_t)a + 2 * (int64_t)b) * 37837, 16), y);
+        sd_park(a, b, th, &x, &y);
+        TEST_ASSERT_EQUAL_INT32(ref_rs(a * c + b * s, 15), x);
+        TEST_ASSERT_EQUAL_INT32(ref_rs(b * c - a * s, 15), y);
+        sd_inv_park(a, b, th, &x, &y);
+        TEST_ASSERT_EQUAL_INT32(ref_rs(a * c - b * s, 15), x);
+        TEST_ASSERT_EQUAL_INT32(ref_rs(a * s + b * c, 15), y);
+        /* SVPWM: |v| below 2^31/3 keeps the 64-bit form itself defined;
+         * 1/vbus for vbus from 256 mV (2^32) over 65.5 V (2^24) up */
+        int32_t va = a / 3, vb = b / 3;
+        uint32_t inv = fm_recip_q40(256u + ((uint32_t)rnd32() >> (k % 23)));
+        uint16_t d1[3], d2[3];
+        sd_svpwm(va, vb, inv, d1);
+        ref_svpwm(va, vb, inv, d2);
+        for (int i = 0; i < 3; i++) TEST_ASSERT_EQUAL_UINT16(d2[i], d1[i]);
+    }
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -115,5 +174,6 @@ int main(void)
     RUN_TEST(test_circle_limits);
     RUN_TEST(test_step_stays_in_circle);
     RUN_TEST(test_zero_vbus_safe);
+    RUN_TEST(test_fast_paths_match_64bit_forms);
     return UNITY_END();
 }

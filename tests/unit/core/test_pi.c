@@ -123,6 +123,48 @@ static void test_matches_64bit_reference(void)
     }
 }
 
+static void test_circle_step_matches_sqrt_limits(void)
+{
+    /* sd_pi_step_circle(r2) == sd_pi_step(-S, S), S = isqrt(r2), on every
+     * step, including the binding cases, r2 <= 0, exact squares and r2
+     * beyond the fast range */
+    /* the last two: u = err exactly (kp 1, no I) and I += err per step
+     * exactly (ki T = 1), so the boundaries are hit on the unit */
+    static const int32_t kps[] = { 3603030, 65536, 0, INT32_MAX, 65536, 0 };
+    static const int32_t kis[] = { 749430195, 65536 * 50, 0, INT32_MAX, 0, 65536 };
+    for (unsigned g = 0; g < 6; g++) {
+        sd_pi_t a, b;
+        sd_pi_init(&a, kps[g], kis[g], g >= 3 ? 1000000u : 50u);
+        b = a;
+        for (int k = 0; k < 60000; k++) {
+            int mode = (k / 1500) % 5;
+            int32_t span = g >= 4 ? 40 : (mode < 2 ? 3000 : (mode < 4 ? 300000 : INT32_MAX / 2));
+            int32_t err = rnd_range(-span, span);
+            int64_t r2;
+            if (k & 1) {
+                /* the limit right at the state: squares next to out and to
+                 * the integrator's integer part, where the comparisons flip */
+                int64_t o = (k & 2) ? a.out : (a.integ_q32 >> 32);
+                o += rnd_range(-2, 2);
+                r2 = o * o + rnd_range(-1, 1);
+            } else if (mode == 0) {
+                int32_t sroot = rnd_range(0, 2000);
+                r2 = (int64_t)sroot * sroot + rnd_range(-1, 1);           /* on and next to squares */
+            } else if (mode == 4) {
+                r2 = ((int64_t)rnd_range(0, INT32_MAX / 2) << 30) | (uint32_t)rnd_range(0, INT32_MAX / 2);
+            } else {
+                r2 = (int64_t)rnd_range(-1000, 400000) * rnd_range(0, 400000);
+            }
+            int32_t s = r2 > 0 ? (int32_t)fm_isqrt64((uint64_t)r2) : 0;
+            int32_t ua = sd_pi_step_circle(&a, err, r2);
+            int32_t ub = sd_pi_step(&b, err, -s, s);
+            TEST_ASSERT_EQUAL_INT32(ub, ua);
+            TEST_ASSERT_EQUAL_INT64(b.integ_q32, a.integ_q32);
+            TEST_ASSERT_EQUAL_UINT8(b.saturated, a.saturated);
+        }
+    }
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -133,5 +175,6 @@ int main(void)
     RUN_TEST(test_negative_gains_rejected_to_zero_ki);
     RUN_TEST(test_slow_integration_not_lost);
     RUN_TEST(test_matches_64bit_reference);
+    RUN_TEST(test_circle_step_matches_sqrt_limits);
     return UNITY_END();
 }
