@@ -29,7 +29,9 @@ check-gen-canopen:
 CO_TEST_DIR  := tests/unit/canopen
 CO_TEST_SRCS := $(sort $(wildcard $(CO_TEST_DIR)/test_*.c))
 CO_TEST_BINS := $(patsubst $(CO_TEST_DIR)/%.c,$(BUILD)/test/canopen/%,$(CO_TEST_SRCS))
-CO_FW_SRCS    = $(CORE_SRCS) $(CO_SRCS) $(APP_SRCS)
+# app.mk is read after this file, so its APP_SRCS is not known yet where these
+# prerequisites are expanded: take the node sources by name.
+CO_FW_SRCS   := $(CORE_SRCS) $(CO_SRCS) $(sort $(wildcard firmware/app/node*.c))
 
 # The Unity copy vendored by Debian's cjson includes "../examples/unity_config.h";
 # an empty one under build/ satisfies it without touching the fetched files.
@@ -37,10 +39,21 @@ CO_UNITY_CFG := $(BUILD)/test/canopen/unitycfg/examples/unity_config.h
 $(CO_UNITY_CFG):
 	@mkdir -p $(dir $@) $(BUILD)/test/canopen/unitycfg/inc && : > $@
 
-$(BUILD)/test/canopen/%: $(CO_TEST_DIR)/%.c $(CO_TEST_DIR)/co_test.h $(CO_FW_SRCS) $(CO_HDRS) $(CORE_HDRS) $(UNITY_DIR)/unity.c $(CO_UNITY_CFG)
+# The firmware sources are compiled once (sanitized) into an archive the tests link.
+CO_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 $(CO_INC) -I$(UNITY_DIR) -I$(BUILD)/test/canopen/unitycfg/inc
+CO_TEST_OBJS  := $(patsubst %.c,$(BUILD)/test/canopen/obj/%.o,$(CO_FW_SRCS) $(UNITY_DIR)/unity.c)
+CO_TEST_LIB   := $(BUILD)/test/canopen/libfw_san.a
+
+$(BUILD)/test/canopen/obj/%.o: %.c $(CO_HDRS) $(CORE_HDRS) $(CO_UNITY_CFG)
 	@mkdir -p $(dir $@)
-	$(HOST_CC) $(CSTD) $(WARN) $(SAN) -g -O1 $(CO_INC) -I$(UNITY_DIR) -I$(BUILD)/test/canopen/unitycfg/inc -I$(CO_TEST_DIR) \
-	  -o $@ $< $(CO_FW_SRCS) $(UNITY_DIR)/unity.c -lm
+	$(HOST_CC) $(CO_TEST_CFLAGS) -c $< -o $@
+
+$(CO_TEST_LIB): $(CO_TEST_OBJS)
+	@rm -f $@ && ar rcs $@ $^
+
+$(BUILD)/test/canopen/%: $(CO_TEST_DIR)/%.c $(CO_TEST_DIR)/co_test.h $(CO_TEST_LIB)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CO_TEST_CFLAGS) -I$(CO_TEST_DIR) -o $@ $< $(CO_TEST_LIB) -lm
 
 test-unit-canopen: $(CO_TEST_BINS)
 	@set -e; for t in $(CO_TEST_BINS); do echo "== $$t"; $$t; done
