@@ -35,7 +35,7 @@ static inline int32_t rnd_shift(int64_t p, unsigned n)
     return (int32_t)((p + ((int64_t)1 << (n - 1))) >> n);
 }
 
-void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
+static inline void clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
 {
     /* ia + ib + ic = 0: alpha = ia, beta = (ia + 2 ib)/sqrt(3) */
     *alpha = ia;
@@ -45,39 +45,82 @@ void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
         *beta = fm_rshift_round64(((int64_t)ia + 2 * (int64_t)ib) * INV_SQRT3_Q16, 16);
 }
 
+void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
+{
+    clarke(ia, ib, alpha, beta);
+}
+
 /* Park and inverse Park on a precomputed sin/cos pair (Q15, |s|, |c| <= 32767):
  * the FOC step evaluates the trigonometry once per tick. With both inputs
- * inside +-2^29 the sums stay below 2^45 and the results below 2^30. */
-static void park_sc(int32_t alpha, int32_t beta, int32_t s, int32_t c, int32_t *d, int32_t *q)
+ * inside +-2^29 the sums stay below 2^45 and the results below 2^30; the
+ * general forms are kept out of line so the fast ones inline. */
+static void park_general(int32_t alpha, int32_t beta, int32_t s, int32_t c, int32_t *d, int32_t *q)
+{
+    *d = fm_rshift_round64((int64_t)alpha * c + (int64_t)beta * s, 15);
+    *q = fm_rshift_round64((int64_t)beta * c - (int64_t)alpha * s, 15);
+}
+
+static void inv_park_general(int32_t d, int32_t q, int32_t s, int32_t c, int32_t *alpha, int32_t *beta)
+{
+    *alpha = fm_rshift_round64((int64_t)d * c - (int64_t)q * s, 15);
+    *beta = fm_rshift_round64((int64_t)d * s + (int64_t)q * c, 15);
+}
+
+static inline void park_sc(int32_t alpha, int32_t beta, int32_t s, int32_t c, int32_t *d, int32_t *q)
 {
     if (fits29(alpha) && fits29(beta)) {
         *d = rnd_shift((int64_t)alpha * c + (int64_t)beta * s, 15);
         *q = rnd_shift((int64_t)beta * c - (int64_t)alpha * s, 15);
     } else {
-        *d = fm_rshift_round64((int64_t)alpha * c + (int64_t)beta * s, 15);
-        *q = fm_rshift_round64((int64_t)beta * c - (int64_t)alpha * s, 15);
+        park_general(alpha, beta, s, c, d, q);
     }
 }
 
-static void inv_park_sc(int32_t d, int32_t q, int32_t s, int32_t c, int32_t *alpha, int32_t *beta)
+static inline void inv_park_sc(int32_t d, int32_t q, int32_t s, int32_t c, int32_t *alpha, int32_t *beta)
 {
     if (fits29(d) && fits29(q)) {
         *alpha = rnd_shift((int64_t)d * c - (int64_t)q * s, 15);
         *beta = rnd_shift((int64_t)d * s + (int64_t)q * c, 15);
     } else {
-        *alpha = fm_rshift_round64((int64_t)d * c - (int64_t)q * s, 15);
-        *beta = fm_rshift_round64((int64_t)d * s + (int64_t)q * c, 15);
+        inv_park_general(d, q, s, c, alpha, beta);
     }
+}
+
+/* sin and cos together: one quadrant decode, two table interpolations;
+ * the same values as fm_sin_q15(theta) and fm_cos_q15(theta). */
+static inline void sincos_q15(uint16_t theta, int32_t *s, int32_t *c)
+{
+    unsigned quad = (unsigned)theta >> 14;
+    uint32_t x0 = (uint32_t)theta & 0x3FFFu;
+    /* cos(theta) = sin(theta + 1/4 turn): the next quadrant, mirrored the other way */
+    uint32_t xs = (quad & 1u) ? 0x4000u - x0 : x0;
+    uint32_t xc = (quad & 1u) ? x0 : 0x4000u - x0;
+    uint32_t is = xs >> 6, ic = xc >> 6;
+    int32_t fs = (int32_t)(xs & 63u), fc = (int32_t)(xc & 63u);
+    int32_t as = fm_sin_tab_q15[is], ac = fm_sin_tab_q15[ic];
+    int32_t vs = as + (((fm_sin_tab_q15[is + 1] - as) * fs + 32) >> 6);
+    int32_t vc = ac + (((fm_sin_tab_q15[ic + 1] - ac) * fc + 32) >> 6);
+    *s = (quad & 2u) ? -vs : vs;
+    *c = ((quad + 1u) & 2u) ? -vc : vc;
+}
+
+void sd_sincos_q15(uint16_t theta, int32_t *s, int32_t *c)
+{
+    sincos_q15(theta, s, c);
 }
 
 void sd_park(int32_t alpha, int32_t beta, uint16_t theta, int32_t *d, int32_t *q)
 {
-    park_sc(alpha, beta, fm_sin_q15(theta), fm_cos_q15(theta), d, q);
+    int32_t s, c;
+    sincos_q15(theta, &s, &c);
+    park_sc(alpha, beta, s, c, d, q);
 }
 
 void sd_inv_park(int32_t d, int32_t q, uint16_t theta, int32_t *alpha, int32_t *beta)
 {
-    inv_park_sc(d, q, fm_sin_q15(theta), fm_cos_q15(theta), alpha, beta);
+    int32_t s, c;
+    sincos_q15(theta, &s, &c);
+    inv_park_sc(d, q, s, c, alpha, beta);
 }
 
 /* duty = 1/2 + v / vbus in Q15: v * 2^40/vbus / 2^25, clamped to [0, 32768] */
@@ -145,8 +188,9 @@ void sd_foc_step(sd_foc_t *f, int32_t ia_ma, int32_t ib_ma, uint16_t theta_e,
                  int32_t vbus_mv, uint32_t inv_vbus_q40,
                  int32_t id_ref_ma, int32_t iq_ref_ma)
 {
-    int32_t s = fm_sin_q15(theta_e), c = fm_cos_q15(theta_e);
-    sd_clarke(ia_ma, ib_ma, &f->ialpha_ma, &f->ibeta_ma);
+    int32_t s, c;
+    sincos_q15(theta_e, &s, &c);
+    clarke(ia_ma, ib_ma, &f->ialpha_ma, &f->ibeta_ma);
     park_sc(f->ialpha_ma, f->ibeta_ma, s, c, &f->id_ma, &f->iq_ma);
 
     int32_t vmax = vbus_mv > 0 ? fm_mul_q16(vbus_mv, SD_FOC_VMAX_PER_VBUS_Q16) : 0;

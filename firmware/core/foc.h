@@ -36,6 +36,9 @@ void sd_foc_step(sd_foc_t *f, int32_t ia_ma, int32_t ib_ma, uint16_t theta_e,
 void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta);
 void sd_park(int32_t alpha, int32_t beta, uint16_t theta, int32_t *d, int32_t *q);
 void sd_inv_park(int32_t d, int32_t q, uint16_t theta, int32_t *alpha, int32_t *beta);
+/* sin and cos of a turn16 angle in one call (Q15): equal to fm_sin_q15 and
+ * fm_cos_q15, one quadrant decode instead of two calls. */
+void sd_sincos_q15(uint16_t theta, int32_t *s, int32_t *c);
 /* Duties Q15 in [0, 32768] from the stator voltage vector. */
 void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3]);
 /* Clamp (vd, vq) to the circle of radius vmax, keeping vd first. */

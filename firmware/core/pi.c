@@ -22,12 +22,9 @@ void sd_pi_reset(sd_pi_t *pi)
     pi->saturated = 0;
 }
 
-int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
+/* The step on a clamped error and ordered, clamped limits. */
+static inline int32_t pi_core(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
 {
-    lo = fm_clamp32(lo, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
-    hi = fm_clamp32(hi, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
-    if (lo > hi) lo = hi;
-    err = fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
     int32_t p = fm_mul_q16(pi->kp_q16, err);
     /* Conditional integration: freeze while the last output sat at a limit
      * and the error would drive it further out. */
@@ -52,14 +49,22 @@ int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
     return u;
 }
 
+int32_t sd_pi_step(sd_pi_t *pi, int32_t err, int32_t lo, int32_t hi)
+{
+    lo = fm_clamp32(lo, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
+    hi = fm_clamp32(hi, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
+    if (lo > hi) lo = hi;
+    return pi_core(pi, fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX), lo, hi);
+}
+
 int32_t sd_pi_step_circle(sd_pi_t *pi, int32_t err, int64_t r2)
 {
     /* S = floor(sqrt(r2)); for integers a >= 0: a >= S+1 <=> a > sqrt(r2)
      * <=> a^2 > r2, which turns every comparison with +-S into one with r2.
      * r2 < 2^58 keeps S below the 2^29 limit clamp (no clamp to mirror). */
+    int32_t e = fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
     if (r2 > 0 && r2 < ((int64_t)1 << 58)) {
         uint64_t ur2 = (uint64_t)r2;
-        int32_t e = fm_clamp32(err, -SD_PI_LIMIT_MAX, SD_PI_LIMIT_MAX);
         int freeze = 0;
         if (pi->saturated) {
             int64_t o = pi->out;
@@ -84,7 +89,9 @@ int32_t sd_pi_step_circle(sd_pi_t *pi, int32_t err, int64_t r2)
             }
         }
     }
-    /* a limit binds (or r2 is out of the fast range): the exact step */
-    int32_t s = r2 > 0 ? (int32_t)fm_isqrt64((uint64_t)r2) : 0;
-    return sd_pi_step(pi, err, -s, s);
+    /* a limit binds (or r2 is out of the fast range): the step on S itself */
+    if (r2 <= 0) return pi_core(pi, e, 0, 0);
+    uint32_t s = fm_isqrt64((uint64_t)r2);
+    int32_t lim = s > (uint32_t)SD_PI_LIMIT_MAX ? SD_PI_LIMIT_MAX : (int32_t)s;
+    return pi_core(pi, e, -lim, lim);
 }

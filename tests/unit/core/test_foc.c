@@ -136,6 +136,16 @@ static int32_t rnd32(void)
     return (int32_t)xs;
 }
 
+static void test_sincos_equals_sin_and_cos(void)
+{
+    for (uint32_t a = 0; a < 65536u; a++) {
+        int32_t s, c;
+        sd_sincos_q15((uint16_t)a, &s, &c);
+        TEST_ASSERT_EQUAL_INT32(fm_sin_q15((uint16_t)a), s);
+        TEST_ASSERT_EQUAL_INT32(fm_cos_q15((uint16_t)a), c);
+    }
+}
+
 static void test_fast_paths_match_64bit_forms(void)
 {
     for (int k = 0; k < 400000; k++) {
@@ -175,5 +185,6 @@ int main(void)
     RUN_TEST(test_step_stays_in_circle);
     RUN_TEST(test_zero_vbus_safe);
     RUN_TEST(test_fast_paths_match_64bit_forms);
+    RUN_TEST(test_sincos_equals_sin_and_cos);
     return UNITY_END();
 }
