@@ -21,6 +21,19 @@ uint32_t sd_xorshift32(uint32_t *state)
 
 static int32_t sgn32(int32_t x) { return (x > 0) - (x < 0); }
 
+/* a * x in Q24 for |a| <= 1 (Q24) and |x| <= 2^30, or 0 <= a <= 1 and any x:
+ * |result| <= |x|, so no saturation is needed (== fm_mul_q24 on that range) */
+static inline int32_t mul_q24_unit(int32_t a_q24, int32_t x)
+{
+    return (int32_t)(((int64_t)a_q24 * x + ((int64_t)1 << 23)) >> 24);
+}
+
+/* weight + step, clamped to +-64 (== fm_clamp32(fm_add_sat(w, dw), ...)) */
+static inline int32_t w_step(int32_t w, int32_t dw)
+{
+    return (int32_t)fm_clamp64((int64_t)w + dw, -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
+}
+
 void sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16, int32_t alpha_q16,
                    uint32_t seed, uint32_t dt_us, uint32_t d_filter_us)
 {
@@ -29,8 +42,8 @@ void sd_bppid_init(sd_bppid_t *b, const int32_t scale_q16[3], int32_t eta_q16, i
         b->scale_q16[l] = fm_clamp32(scale_q16[l], 0, BP_SCALE_MAX_Q16);
         b->scale_n_q16[l] = b->scale_q16[l] / BP_UN_RAD_S;      /* init time: division allowed */
     }
-    b->eta_q24 = fm_sat32((int64_t)eta_q16 * 256);
-    b->alpha_q24 = fm_sat32((int64_t)alpha_q16 * 256);
+    b->eta_q24 = fm_clamp32(fm_sat32((int64_t)eta_q16 * 256), 0, FM_Q24_ONE);       /* rate in [0, 1] */
+    b->alpha_q24 = fm_clamp32(fm_sat32((int64_t)alpha_q16 * 256), 0, FM_Q24_ONE);   /* momentum in [0, 1] */
     b->t_q32 = (int64_t)(((uint64_t)dt_us << 32) / 1000000u);
     b->fs_q8 = sd_rate_q8(dt_us);
     b->beta_q16 = sd_dfilter_beta_q16(dt_us, d_filter_us);
@@ -145,27 +158,27 @@ int32_t sd_bppid_step(sd_bppid_t *b, int32_t r_q16, int32_t y_q16, int32_t u_max
             /* e/E_N * du/dK (Q16 * Q16 -> Q24 via >> 8), times scale/U_N (Q16), times g' (Q24) */
             int32_t t = fm_sat32(((int64_t)e * dudk[l]) >> dudk_sh[l]);
             t = fm_sat32(((int64_t)t * b->scale_n_q16[l]) >> 16);
-            t = fm_mul_q24(t, gp[l]);
+            t = mul_q24_unit(gp[l], t);                                  /* gp <= 1/4: |t| <= 2^29 */
             d3[l] = s * t;
         }
         for (int i = 0; i < SD_BP_NHID; i++) {
             int64_t acc = 0;
             for (int l = 0; l < SD_BP_NOUT; l++) acc += (int64_t)d3[l] * b->w3_q24[l][i];
-            int32_t fprime = FM_Q24_ONE - fm_mul_q24(b->o2_q24[i], b->o2_q24[i]);
-            int32_t d2 = fm_mul_q24(fm_rshift_round64(acc, 24), fprime);
-            int32_t ed2 = fm_mul_q24(b->eta_q24, d2);                    /* eta delta2, once per neuron */
+            int32_t fprime = FM_Q24_ONE - mul_q24_unit(b->o2_q24[i], b->o2_q24[i]);   /* in [0, 1] */
+            int32_t d2 = mul_q24_unit(fprime, fm_rshift_round64(acc, 24));
+            int32_t ed2 = mul_q24_unit(b->eta_q24, d2);                  /* eta delta2, once per neuron */
             for (int j = 0; j < SD_BP_NIN; j++) {
-                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw2_q24[i][j]), fm_mul_q24(ed2, o1[j]));
+                int32_t dw = fm_add_sat(mul_q24_unit(b->alpha_q24, b->dw2_q24[i][j]), fm_mul_q24(ed2, o1[j]));
                 b->dw2_q24[i][j] = dw;
-                b->w2_q24[i][j] = fm_clamp32(fm_add_sat(b->w2_q24[i][j], dw), -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
+                b->w2_q24[i][j] = w_step(b->w2_q24[i][j], dw);
             }
         }
         for (int l = 0; l < SD_BP_NOUT; l++) {
-            int32_t ed3 = fm_mul_q24(b->eta_q24, d3[l]);
+            int32_t ed3 = mul_q24_unit(b->eta_q24, d3[l]);               /* |ed3| <= 2^29 */
             for (int i = 0; i < SD_BP_NHID; i++) {
-                int32_t dw = fm_add_sat(fm_mul_q24(b->alpha_q24, b->dw3_q24[l][i]), fm_mul_q24(ed3, b->o2_q24[i]));
+                int32_t dw = fm_add_sat(mul_q24_unit(b->alpha_q24, b->dw3_q24[l][i]), mul_q24_unit(b->o2_q24[i], ed3));
                 b->dw3_q24[l][i] = dw;
-                b->w3_q24[l][i] = fm_clamp32(fm_add_sat(b->w3_q24[l][i], dw), -BP_W_CLAMP_Q24, BP_W_CLAMP_Q24);
+                b->w3_q24[l][i] = w_step(b->w3_q24[l][i], dw);
             }
         }
     }

@@ -195,7 +195,8 @@ class BPPID:
 
     def __init__(self, scales, eta, alpha, seed, dt, tf):
         self.scale = np.clip(np.asarray(scales, float), 0.0, BP_SCALE_MAX)
-        self.eta, self.alpha, self.seed, self.dt = eta, alpha, seed, dt
+        self.eta, self.alpha = clamp(eta, 0.0, 1.0), clamp(alpha, 0.0, 1.0)   # bppid.c: [0, 1]
+        self.seed, self.dt = seed, dt
         self.beta = dfilter_beta(dt, tf)
         self.learn = True
         self.reset()
