@@ -177,7 +177,8 @@ def cmd_hil(args):
         if dist and got / dist < 0.5:
             problems.append(f"the leg moved {got} um of {dist} um during the move")
 
-    for step, what in (("brakes", "MRU frames before the move"), ("settle", "MRU frames after the move"),
+    for step, what in (("brakes", "MRU frames before the move"), ("caughtup", "MRU frames after the move"),
+                       ("sync", "the SYNC after the move"), ("settle", "MRU frames after the SYNC"),
                        ("heartbeats", f"node {n}'s heartbeats once 0x1017 was set")):
         rc, out = _get(step)
         if rc != 0:

@@ -103,17 +103,21 @@ if command -v stilldeck-emu >/dev/null && command -v stilldeck >/dev/null; then
     # costs 5-15 s in here. Legs 2-6 are enabled too because the holding
     # brakes release only when all six power stages are on, and only then
     # does a leg move; 100 MRU frames (0.5 s simulated) let the brakes
-    # release and the platform settle before the move. The emulator runs at
-    # ~0.1x real time in here and stalls now and then, so the move is slow
-    # in wall time (5 mm/s, 50 ms cycle): a fast one reaches the emulator
-    # compressed into a few simulated ms, i.e. as a step. 200 MRU frames
-    # (1 s simulated) later the position is read back. Then the heartbeat
-    # producers go on (0x1017 defaults to 0 = off) and node 1's heartbeats
-    # must follow.
+    # release and the platform settle before the move.
+    # The emulator runs at ~0.05-0.2x real time in here and stalls now and
+    # then, so the move's RPDO+SYNC pairs (paced by the wall clock) reach it
+    # in bursts; the emulated bus sends a burst by identifier, every SYNC
+    # (0x080) before every RPDO (0x301), so the last target is only latched
+    # by a later SYNC. A real master keeps SYNC running; here one more SYNC
+    # goes out once the emulator has caught up (20 MRU frames), then 200 MRU
+    # frames (1 s simulated) later the position is read back. Then the
+    # heartbeat producers go on (0x1017 defaults to 0 = off) and node 1's
+    # heartbeats must follow.
     batch=(@sdo sdo read 1 0x1018:4 :: @nmt nmt start :: @state state 1 enabled ::)
     for n in 2 3 4 5 6; do batch+=("@enable$n" state "$n" enabled ::); done
     batch+=(@brakes '!wait-frames' 0x1B0 100 60 ::
-            @move move 1 2 --speed 5 --cycle-ms 50 :: @settle '!wait-frames' 0x1B0 200 90 ::
+            @move move 1 2 --speed 20 --cycle-ms 20 :: @caughtup '!wait-frames' 0x1B0 20 60 ::
+            @sync '!send' 0x080 :: @settle '!wait-frames' 0x1B0 200 90 ::
             @position sdo read 1 0x6064:0 ::)
     for n in 1 2 3 4 5 6; do batch+=("@hb$n" sdo write "$n" 0x1017:0 100 ::); done
     batch+=(@heartbeats '!wait-frames' 0x701 3 60)

@@ -13,10 +13,11 @@ OUT_JSON gets one record per command: name, argv, exit status, stdout
 (parsed as JSON when it is), seconds taken. Every command runs even if an
 earlier one failed; exit status: the highest of the commands'.
 
-One step is not a stilldeck command: ``!wait-frames CAN_ID COUNT [TIMEOUT_S]``
-waits until COUNT frames with that identifier have passed on the bus
-(socketcan). Waiting for heartbeats waits for *simulated* time, which is
+Two steps are not stilldeck commands: ``!wait-frames CAN_ID COUNT [TIMEOUT_S]``
+waits until COUNT frames with that identifier have passed on the bus;
+waiting for heartbeats or MRU frames waits for *simulated* time, which is
 what matters when the emulator runs slower than the wall clock.
+``!send CAN_ID [HEXDATA]`` sends one frame (like can-utils' cansend).
 """
 import contextlib
 import io
@@ -60,6 +61,14 @@ def main(argv):
         print(json.dumps({"can_id": can_id, "wanted": count, "seen": seen}))
         return 0 if seen >= count else 1
 
+    def send_frame(can_id, hexdata=""):
+        import can
+        msg = can.Message(arbitration_id=int(can_id, 0), data=bytes.fromhex(hexdata), is_extended_id=False)
+        with can.Bus(interface=bus_opt("-i", "socketcan"), channel=bus_opt("-c", "vcan0")) as b:
+            b.send(msg, timeout=1.0)
+        print(json.dumps({"sent": f"{msg.arbitration_id:03X}#{hexdata.upper()}"}))
+        return 0
+
     records, worst = [], 0
     for i, cmd in enumerate(cmds):
         name = cmd[0][1:] if cmd[0].startswith("@") else f"cmd{i}"
@@ -70,6 +79,8 @@ def main(argv):
             try:
                 if cmd[0] == "!wait-frames":
                     rc = wait_frames(*cmd[1:])
+                elif cmd[0] == "!send":
+                    rc = send_frame(*cmd[1:])
                 else:
                     rc = stilldeck_main(bus + cmd)
             except SystemExit as e:  # argparse errors exit

@@ -4,11 +4,11 @@
 #
 #   make test-vcan                    fetch + build initramfs (cached) + boot + checks
 #   STILLDECK_SKIP_VCAN=1 make test   local runs only: skips it, loudly (refused when CI=true)
-#   VCAN_TIMEOUT=300                  seconds the in-guest script may run (QEMU gets +60 s)
+#   VCAN_TIMEOUT=420                  seconds the in-guest script may run (QEMU gets +60 s)
 
 VCAN_DIR     := $(BUILD)/vcan
 VCAN_OUT     := $(VCAN_DIR)/out
-VCAN_TIMEOUT ?= 300
+VCAN_TIMEOUT ?= 420
 VCAN_DBC     := docs/canopen/stilldeck.dbc
 
 TEST_LATE_TARGETS += test-vcan
