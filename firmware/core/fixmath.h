@@ -20,6 +20,13 @@
 #define FM_Q16_ONE      65536
 #define FM_Q24_ONE      16777216
 
+/* Keeps a rarely taken general path out of line (a compiler hint only). */
+#if defined(__GNUC__)
+#define FM_NOINLINE __attribute__((noinline))
+#else
+#define FM_NOINLINE
+#endif
+
 extern const int16_t fm_sin_tab_q15[FM_SIN_TAB_LEN];
 extern const int32_t fm_tanh_tab_q16[FM_TANH_TAB_LEN];
 

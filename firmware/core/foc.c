@@ -27,12 +27,23 @@ void sd_foc_reset(sd_foc_t *f)
  * (none can occur there); anything larger takes the general 64-bit form.
  * Both give the same result wherever both are defined. */
 #define FOC_FAST_LIM ((int32_t)1 << 29)
+/* The general forms stay out of line: inlined, the compiler shares their
+ * 64-bit operands with the fast paths and loses the 32x32->64 multiplies. */
 static inline int fits29(int32_t v) { return v > -FOC_FAST_LIM && v < FOC_FAST_LIM; }
 
-/* (p + 2^(n-1)) >> n for |p| < 2^61, no saturation needed by the caller. */
+/* (p + 2^(n-1)) >> n, n in 1..31, for a result the caller knows fits in
+ * int32. Assembled from the two 32-bit words so the compiler sees a plain
+ * int32 (and keeps using 32x32->64 multiplies on it downstream). */
 static inline int32_t rnd_shift(int64_t p, unsigned n)
 {
-    return (int32_t)((p + ((int64_t)1 << (n - 1))) >> n);
+    int64_t q = p + ((int64_t)1 << (n - 1));
+    uint32_t lo = (uint32_t)q, hi = (uint32_t)(q >> 32);
+    return (int32_t)((lo >> n) | (hi << (32 - n)));
+}
+
+FM_NOINLINE static int32_t clarke_beta_general(int32_t ia, int32_t ib)
+{
+    return fm_rshift_round64(((int64_t)ia + 2 * (int64_t)ib) * INV_SQRT3_Q16, 16);
 }
 
 static inline void clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
@@ -42,7 +53,7 @@ static inline void clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
     if (fits29(ia) && fits29(ib))
         *beta = rnd_shift((int64_t)(ia + 2 * ib) * INV_SQRT3_Q16, 16);
     else
-        *beta = fm_rshift_round64(((int64_t)ia + 2 * (int64_t)ib) * INV_SQRT3_Q16, 16);
+        *beta = clarke_beta_general(ia, ib);
 }
 
 void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
@@ -54,13 +65,13 @@ void sd_clarke(int32_t ia, int32_t ib, int32_t *alpha, int32_t *beta)
  * the FOC step evaluates the trigonometry once per tick. With both inputs
  * inside +-2^29 the sums stay below 2^45 and the results below 2^30; the
  * general forms are kept out of line so the fast ones inline. */
-static void park_general(int32_t alpha, int32_t beta, int32_t s, int32_t c, int32_t *d, int32_t *q)
+FM_NOINLINE static void park_general(int32_t alpha, int32_t beta, int32_t s, int32_t c, int32_t *d, int32_t *q)
 {
     *d = fm_rshift_round64((int64_t)alpha * c + (int64_t)beta * s, 15);
     *q = fm_rshift_round64((int64_t)beta * c - (int64_t)alpha * s, 15);
 }
 
-static void inv_park_general(int32_t d, int32_t q, int32_t s, int32_t c, int32_t *alpha, int32_t *beta)
+FM_NOINLINE static void inv_park_general(int32_t d, int32_t q, int32_t s, int32_t c, int32_t *alpha, int32_t *beta)
 {
     *alpha = fm_rshift_round64((int64_t)d * c - (int64_t)q * s, 15);
     *beta = fm_rshift_round64((int64_t)d * s + (int64_t)q * c, 15);
@@ -141,30 +152,8 @@ static inline uint16_t duty_of32(int32_t v, int32_t k)
     return (uint16_t)(16384 + r);
 }
 
-void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
+FM_NOINLINE static void svpwm_general(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
 {
-    if (fits29(valpha_mv) && fits29(vbeta_mv)) {
-        /* |va|, |vb|, |vc| < 1.5 * 2^29 and the offset below that: 32 bits */
-        int32_t va = valpha_mv;
-        int32_t bb = rnd_shift((int64_t)vbeta_mv * SQRT3_2_Q16, 16);
-        int32_t vb = -(va >> 1) + bb;
-        int32_t vc = -(va >> 1) - bb;
-        int32_t mx = va > vb ? va : vb, mn = va < vb ? va : vb;
-        if (vc > mx) mx = vc;
-        if (vc < mn) mn = vc;
-        int32_t off = -((mx + mn) >> 1);    /* zero-sequence injection centres the vector */
-        if (inv_vbus_q40 < (1u << 24)) {
-            int32_t k = (int32_t)(inv_vbus_q40 << 7);
-            duty_q15[0] = duty_of32(va + off, k);
-            duty_q15[1] = duty_of32(vb + off, k);
-            duty_q15[2] = duty_of32(vc + off, k);
-            return;
-        }
-        duty_q15[0] = duty_of(va + off, inv_vbus_q40);
-        duty_q15[1] = duty_of(vb + off, inv_vbus_q40);
-        duty_q15[2] = duty_of(vc + off, inv_vbus_q40);
-        return;
-    }
     int64_t va = valpha_mv;
     int64_t bb = fm_rshift_round64((int64_t)vbeta_mv * SQRT3_2_Q16, 16);
     int64_t vb = -(va >> 1) + bb;
@@ -176,6 +165,27 @@ void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16
     duty_q15[0] = duty_of(va + off, inv_vbus_q40);
     duty_q15[1] = duty_of(vb + off, inv_vbus_q40);
     duty_q15[2] = duty_of(vc + off, inv_vbus_q40);
+}
+
+void sd_svpwm(int32_t valpha_mv, int32_t vbeta_mv, uint32_t inv_vbus_q40, uint16_t duty_q15[3])
+{
+    if (fits29(valpha_mv) && fits29(vbeta_mv) && inv_vbus_q40 < (1u << 24)) {
+        /* |va|, |vb|, |vc| < 1.5 * 2^29 and the offset below that: 32 bits */
+        int32_t va = valpha_mv;
+        int32_t bb = rnd_shift((int64_t)vbeta_mv * SQRT3_2_Q16, 16);
+        int32_t vb = -(va >> 1) + bb;
+        int32_t vc = -(va >> 1) - bb;
+        int32_t mx = va > vb ? va : vb, mn = va < vb ? va : vb;
+        if (vc > mx) mx = vc;
+        if (vc < mn) mn = vc;
+        int32_t off = -((mx + mn) >> 1);    /* zero-sequence injection centres the vector */
+        int32_t k = (int32_t)(inv_vbus_q40 << 7);
+        duty_q15[0] = duty_of32(va + off, k);
+        duty_q15[1] = duty_of32(vb + off, k);
+        duty_q15[2] = duty_of32(vc + off, k);
+        return;
+    }
+    svpwm_general(valpha_mv, vbeta_mv, inv_vbus_q40, duty_q15);
 }
 
 void sd_circle_limits(int32_t vd_mv, int32_t vmax_mv, int32_t *vq_max_mv)
