@@ -74,6 +74,7 @@ class Bridge:
         self._tx = ffi.new("sd_can_frame_t *")
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._paused = threading.Event()
         self._thread = None
         self.error = None
 
@@ -107,43 +108,65 @@ class Bridge:
                 tin.enc_count = self.motor.enc()
             lib.sd_drive_tick(self.drive, tin, tout)
 
+    def pause(self):
+        """Stop advancing in real time; the test then drives time with step()."""
+        self._paused.set()
+        with self._lock:          # the thread has left its pass when this returns
+            pass
+
+    def resume(self):
+        self._paused.clear()
+
+    def step(self, dt_us, chunk_us=500):
+        """Advance the node and the motor by dt_us of drive time, exchanging frames
+        in chunk_us pieces: wall-clock independent, so load cannot reorder time."""
+        for _ in range(dt_us // chunk_us):
+            with self._lock:
+                self._pump(self.bus.recv(timeout=0), chunk_us)
+
     def _run(self):
-        lib, node = self.lib, self.node
         last = time.monotonic()
         try:
             while not self._stop.is_set():
+                if self._paused.is_set():       # step() owns time and the bus now
+                    time.sleep(0.001)
+                    last = time.monotonic()
+                    continue
                 msg = self.bus.recv(timeout=0.0005)
                 with self._lock:
-                    while msg is not None:
-                        f = self._rx
-                        f.id = msg.arbitration_id
-                        f.dlc = msg.dlc
-                        f.rtr = 1 if msg.is_remote_frame else 0
-                        for i in range(8):
-                            f.data[i] = msg.data[i] if i < len(msg.data) else 0
-                        if not lib.sd_node_rx(node, f):     # ring full: let the node catch up
-                            lib.sd_node_process(node, 0)
-                            lib.sd_node_rx(node, f)
-                        msg = self.bus.recv(timeout=0)
                     now = time.monotonic()
                     dt_us = int((now - last) * 1e6)
                     if dt_us >= 500:
                         last = now
                         dt_us = min(dt_us, 5000)   # a stalled host is a pause, not a jump
-                        self._ticks(dt_us * self.TICK_HZ // 1000000)
                     else:
                         dt_us = 0
-                    lib.sd_node_process(node, dt_us)
-                    out = []
-                    while lib.sd_node_tx_pop(node, self._tx):
-                        t = self._tx
-                        out.append(can.Message(arbitration_id=t.id, is_extended_id=False,
-                                               data=bytes(t.data[0:t.dlc])))
-                for m in out:
-                    self.bus.send(m)
+                    self._pump(msg, dt_us)
         except Exception as exc:  # pragma: no cover - surfaced by the fixture
             self.error = exc
             raise
+
+    def _pump(self, msg, dt_us):
+        """Hand received frames to the node, tick the drive for dt_us, send what the node sends."""
+        lib, node = self.lib, self.node
+        while msg is not None:
+            f = self._rx
+            f.id = msg.arbitration_id
+            f.dlc = msg.dlc
+            f.rtr = 1 if msg.is_remote_frame else 0
+            for i in range(8):
+                f.data[i] = msg.data[i] if i < len(msg.data) else 0
+            if not lib.sd_node_rx(node, f):     # ring full: let the node catch up
+                lib.sd_node_process(node, 0)
+                lib.sd_node_rx(node, f)
+            msg = self.bus.recv(timeout=0)
+        if dt_us:
+            self._ticks(dt_us * self.TICK_HZ // 1000000)
+        lib.sd_node_process(node, dt_us)
+        while lib.sd_node_tx_pop(node, self._tx):
+            t = self._tx
+            self.bus.send(can.Message(arbitration_id=t.id, is_extended_id=False,
+                                      data=bytes(t.data[0:t.dlc])))
 
 
 @pytest.fixture
@@ -304,19 +327,29 @@ def test_csp_on_sync_moves_the_leg(rig):
     rp = node.rpdo[2]
     start = node.tpdo[1][0x6064].raw
     target = start
+    # From here the test is the SYNC producer and the clock: one RPDO and one
+    # SYNC per 5 ms of drive time, whatever the machine's load.
+    network.sync.stop()
+    bridge.pause()
     # 10 mm at 20 mm/s in 5 ms steps (one RPDO per SYNC period of 5 ms)
     for _ in range(100):
         target += 100
         rp[0x607A].raw = target
         rp[0x60B1].raw = 20000
         rp.transmit()
-        time.sleep(0.005)
+        network.sync.transmit()
+        bridge.step(5000)
     rp[0x60B1].raw = 0
     rp.transmit()
-    time.sleep(0.5)
+    for _ in range(100):
+        network.sync.transmit()
+        bridge.step(5000)
+    time.sleep(0.05)                           # the master's listener takes the last TPDO1
     pos = node.tpdo[1][0x6064].raw
-    assert abs(pos - target) < 300, (start, target, pos)
+    assert abs(pos - target) < 300, (start, target, pos, bridge.signals())
     assert abs(bridge.signals()["pos_act_um"] - target) < 300
+    network.sync.start(0.005)
+    bridge.resume()
     assert node.sdo[0x6062].raw == target     # position demand reached the target
     assert node.state == "OPERATION ENABLED"
     node.state = "SWITCH ON DISABLED"
