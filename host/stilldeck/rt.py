@@ -10,20 +10,7 @@ import time
 
 import can
 
-
-def realtime_priority(prio: int = 10) -> str:
-    """SCHED_RR if allowed (root / CAP_SYS_NICE), else nice -10, else nothing."""
-    import os
-    try:
-        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(prio))
-        return f"SCHED_RR {prio}"
-    except (AttributeError, PermissionError, OSError):
-        pass
-    try:
-        os.nice(-10)
-        return "nice -10"
-    except (AttributeError, PermissionError, OSError):
-        return "normal"
+from stilldeck_emu.canbus import realtime_priority  # one policy for serve and the master
 
 
 def run_master(master, bus: can.BusABC, *, max_s: float | None = None, stop_after_s: float | None = None,
