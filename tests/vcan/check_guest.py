@@ -166,16 +166,14 @@ def cmd_hil(args):
     if rc != 0 or not isinstance(mv, dict):
         problems.append(f"stilldeck move {n} failed (exit {rc}: {mv})")
     else:
-        dist = target_um - mv.get("start_um", 0)
-        got = mv.get("actual_um", 0) - mv.get("start_um", 0)
         facts.append(f"move: node {n} {mv.get('start_um')} -> {mv.get('actual_um')} um at the end of "
                      f"the command (target {mv.get('target_um')})")
         if mv.get("target_um") != target_um:
             problems.append(f"move target {mv.get('target_um')} um, wanted {target_um}")
-        # the command reads back right after its last frame; the emulator
-        # lags the wall clock in the guest, so demand most of the way here
-        if dist and got / dist < 0.5:
-            problems.append(f"the leg moved {got} um of {dist} um during the move")
+        # No demand on actual_um here: the command reads it back right after
+        # its last frame, which the emulator (slower than the wall clock in
+        # the guest) may not have latched yet; the settled position below is
+        # what must be right.
 
     for step, what in (("brakes", "MRU frames before the move"), ("caughtup", "MRU frames after the move"),
                        ("sync", "the SYNC after the move"), ("settle", "MRU frames after the SYNC"),
