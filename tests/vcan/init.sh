@@ -52,8 +52,10 @@ mkdir -p /host
 # msize: fewer round trips per read; cache=loose is safe on a read-only export
 mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=512000,cache=loose hostroot /host \
   || { say "mount hostroot over 9p failed"; finish 92; }
-mount -t 9p -o trans=virtio,version=9p2000.L,msize=512000 results "/host$OUT" \
-  || { say "mount results over 9p at $OUT failed"; finish 93; }
+# a second view of the read-only tree: the tmpfs mounts below may cover the
+# checkout (a clone under /tmp, as CI may make), which is then bound back
+mkdir -p /hostro
+mount -o bind /host /hostro || { say "bind mount of the host root failed"; finish 92; }
 mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -t devtmpfs dev /host/dev
@@ -68,7 +70,13 @@ mount -t tmpfs -o size=64m shm /host/dev/shm
 # not /root: the venv's interpreter may live there (pyenv); HOME is /tmp
 for d in /tmp /run /var/tmp; do
   [ -d "/host$d" ] && mount -t tmpfs -o size=256m,mode=1777 tmp "/host$d"
+  case "$ROOT/" in
+    "$d"/*) mkdir -p "/host$ROOT" && mount -o bind "/hostro$ROOT" "/host$ROOT" \
+              || { say "bind mount of the checkout $ROOT failed"; finish 92; } ;;
+  esac
 done
+mount -t 9p -o trans=virtio,version=9p2000.L,msize=512000 results "/host$OUT" \
+  || { say "mount results over 9p at $OUT failed"; finish 93; }
 
 # vcan0 with the host's iproute2 (busybox ip has no "type vcan")
 chroot /host ip link add dev vcan0 type vcan || { say "ip link add vcan0 failed"; finish 94; }
