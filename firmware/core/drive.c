@@ -2,7 +2,10 @@
  * loop (PID or BP-PID), reference generator and protections together and
  * schedules them: FOC every tick, speed every speed_div ticks, position every
  * pos_div ticks (position first, then speed, then current, so each loop uses
- * the freshest reference). Divisions only in configuration and setpoint code. */
+ * the freshest reference). Divisions only in configuration and setpoint code.
+ * sd_drive_tick does all of it in one call; the split form (sd_drive_tick_fast
+ * in the current-loop interrupt, sd_drive_slow_step below it) runs the same
+ * parts with the slow loops' result reaching the FOC one tick later. */
 #include "drive.h"
 #include "fixmath.h"
 
@@ -166,10 +169,12 @@ static int32_t um_s_to_mrad_s(const sd_drive_t *d, int32_t v_um_s)
     return fm_scale_apply(v_um_s, &d->mrad_s_per_um_s, 0);
 }
 
-static void latch(sd_drive_t *d, uint32_t bits)
+/* acc is d->faults, or d->faults_slow in the split slow step (sd_drive_slow_step
+ * runs preemptible by the fast path, so it never read-modify-writes d->faults) */
+static void latch(sd_drive_t *d, uint32_t *acc, uint32_t bits)
 {
     if (bits == 0) return;
-    d->faults |= bits;
+    *acc |= bits;
     d->enabled = 0;                  /* any fault removes the power stage */
 }
 
@@ -184,16 +189,18 @@ static void reset_loops(sd_drive_t *d)
     d->iq_ref_ma = 0;
 }
 
-static void position_tick(sd_drive_t *d)
+/* pos_counts: the encoder position at the tick the loop was due (the split
+ * runs this later, from a snapshot) */
+static void position_tick(sd_drive_t *d, int32_t pos_counts, uint32_t *faults)
 {
     const sd_drive_config_t *c = &d->cfg;
-    d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
+    d->pos_act_um = counts_to_um(d, pos_counts);
     if (!d->enabled) {
         sd_traj_hold(&d->traj, d->pos_act_um);
         d->pos_ref_um = d->pos_act_um;
         return;
     }
-    latch(d, sd_prot_stroke(d->pos_act_um, c->stroke_min_um, c->stroke_max_um));
+    latch(d, faults, sd_prot_stroke(d->pos_act_um, c->stroke_min_um, c->stroke_max_um));
     if (d->mode == SD_MODE_VELOCITY && !d->traj.qs_active) {
         /* reference follows the actual position so a switch to CSP is bumpless */
         int32_t v = sd_traj_vel_um_s(&d->traj, 1);
@@ -206,7 +213,7 @@ static void position_tick(sd_drive_t *d)
     sd_traj_step(&d->traj);
     d->pos_ref_um = sd_traj_ref_um(&d->traj);
     int32_t r = um_q16_to_rad_q16(d, d->traj.ref_um_q16);
-    int32_t y = counts_to_rad_q16(d, d->enc.pos_counts);
+    int32_t y = counts_to_rad_q16(d, pos_counts);
     /* output clamp in rad/s Q16: speed_max mrad/s * 65536 / 1000 */
     int32_t umax_q16 = fm_sat32(((int64_t)c->speed_max_mrad_s * 4294967) >> 16);
     int32_t u_q16 = (d->posctrl == SD_POSCTRL_BPPID) ? sd_bppid_step(&d->bp, r, y, umax_q16)
@@ -215,41 +222,56 @@ static void position_tick(sd_drive_t *d)
     int32_t ff = um_s_to_mrad_s(d, sd_traj_vel_um_s(&d->traj, d->mode == SD_MODE_VELOCITY));
     d->speed_ref_mrad_s = fm_clamp32(fm_add_sat(u_mrad_s, ff), -(int32_t)c->speed_max_mrad_s,
                                      (int32_t)c->speed_max_mrad_s);
-    latch(d, sd_prot_following(&d->prot, d->pos_ref_um, d->pos_act_um, c->following_window_um,
+    latch(d, faults, sd_prot_following(&d->prot, d->pos_ref_um, d->pos_act_um, c->following_window_um,
                                c->following_time_us, d->pos_dt_us));
 }
 
-static void speed_tick(sd_drive_t *d)
+static void speed_tick(sd_drive_t *d, int32_t pos_counts, uint32_t *faults)
 {
-    int32_t dc = (int32_t)((uint32_t)d->enc.pos_counts - (uint32_t)d->pos_at_speed_tick);
-    d->pos_at_speed_tick = d->enc.pos_counts;
+    int32_t dc = (int32_t)((uint32_t)pos_counts - (uint32_t)d->pos_at_speed_tick);
+    d->pos_at_speed_tick = pos_counts;
     d->speed_act_mrad_s = fm_scale_apply(dc, &d->mrad_s_per_count, 0);
     if (!d->enabled) return;
-    latch(d, sd_prot_speed(d->speed_act_mrad_s, d->cfg.speed_limit_mrad_s));
+    latch(d, faults, sd_prot_speed(d->speed_act_mrad_s, d->cfg.speed_limit_mrad_s));
     if (!d->enabled) return;
     d->iq_ref_ma = sd_speed_step(&d->spd, d->speed_ref_mrad_s, d->speed_act_mrad_s, (int32_t)d->cfg.iq_max_ma);
 }
 
-void sd_drive_tick(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out)
+/* Tick part 1: encoder and ADC samples into engineering units. */
+static void measure(sd_drive_t *d, const sd_tick_in_t *in)
 {
-    const sd_drive_config_t *c = &d->cfg;
     d->tick_count++;
     sd_enc_update(&d->enc, in->enc_count);
     d->ia_ma = fm_scale_apply((int32_t)in->adc_ia - 2048, &d->ma_per_count, 0);
     d->ib_ma = fm_scale_apply((int32_t)in->adc_ib - 2048, &d->ma_per_count, 0);
     d->ic_ma = -d->ia_ma - d->ib_ma;
     d->vbus_mv = fm_scale_apply(in->adc_vbus, &d->mv_per_count, 0);
-    d->inv_vbus_q40 = fm_recip_q40(d->vbus_mv > 1000 ? (uint32_t)d->vbus_mv : 1000u);
+}
 
+static uint32_t inv_vbus(const sd_drive_t *d)
+{
+    return fm_recip_q40(d->vbus_mv > 1000 ? (uint32_t)d->vbus_mv : 1000u);
+}
+
+/* Tick part 2: current and bus protections, then the decimation counters:
+ * which slow loops are due this tick (SD_SLOW_* bits). */
+static uint32_t protect_and_count(sd_drive_t *d)
+{
+    const sd_drive_config_t *c = &d->cfg;
     if (d->enabled) {
-        latch(d, sd_prot_current(d->ia_ma, d->ib_ma, d->ic_ma, c->i_limit_ma));
-        latch(d, sd_prot_vbus(d->vbus_mv, c->vbus_min_mv, c->vbus_max_mv));
+        latch(d, &d->faults, sd_prot_current(d->ia_ma, d->ib_ma, d->ic_ma, c->i_limit_ma));
+        latch(d, &d->faults, sd_prot_vbus(d->vbus_mv, c->vbus_min_mv, c->vbus_max_mv));
     }
     if (!d->initialised) { d->enabled = 0; }
+    uint32_t due = 0;
+    if (++d->pos_cnt >= c->pos_div) { d->pos_cnt = 0; due |= SD_SLOW_POSITION; }
+    if (++d->speed_cnt >= c->speed_div) { d->speed_cnt = 0; due |= SD_SLOW_SPEED; }
+    return due;
+}
 
-    if (++d->pos_cnt >= c->pos_div) { d->pos_cnt = 0; position_tick(d); }
-    if (++d->speed_cnt >= c->speed_div) { d->speed_cnt = 0; speed_tick(d); }
-
+/* Tick part 4: FOC on the iq reference the slow loops last produced. */
+static void foc_out(sd_drive_t *d, sd_tick_out_t *out)
+{
     if (d->enabled) {
         sd_foc_step(&d->foc, d->ia_ma, d->ib_ma, d->enc.theta_e, d->vbus_mv, d->inv_vbus_q40, 0, d->iq_ref_ma);
         for (int k = 0; k < 3; k++) out->duty_q15[k] = d->foc.duty_q15[k];
@@ -264,6 +286,40 @@ void sd_drive_tick(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out)
     }
 }
 
+void sd_drive_tick(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out)
+{
+    measure(d, in);
+    d->inv_vbus_q40 = inv_vbus(d);
+    uint32_t due = protect_and_count(d);
+    /* tick part 3: the due slow loops, so this tick's FOC uses their result */
+    if (due & SD_SLOW_POSITION) position_tick(d, d->enc.pos_counts, &d->faults);
+    if (due & SD_SLOW_SPEED) speed_tick(d, d->enc.pos_counts, &d->faults);
+    foc_out(d, out);
+}
+
+uint32_t sd_drive_tick_fast(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out)
+{
+    measure(d, in);
+    /* faults the slow step latched since the last tick (it never writes d->faults) */
+    uint32_t fs = d->faults_slow;
+    if (fs) { d->faults |= fs; d->faults_slow = 0; }
+    uint32_t due = protect_and_count(d);
+    /* 1/vbus once per speed period while enabled (the bus moves far slower
+     * than 200 us; the reciprocal costs ~50 Cortex-M4 instructions), every tick
+     * while off (that path has no FOC to pay for); sd_drive_enable sets it too */
+    if ((due & SD_SLOW_SPEED) || !d->enabled) d->inv_vbus_q40 = inv_vbus(d);
+    if (due) d->slow_pos_counts = d->enc.pos_counts;
+    foc_out(d, out);
+    return due;
+}
+
+void sd_drive_slow_step(sd_drive_t *d, uint32_t due)
+{
+    int32_t pos = d->slow_pos_counts;
+    if (due & SD_SLOW_POSITION) position_tick(d, pos, &d->faults_slow);
+    if (due & SD_SLOW_SPEED) speed_tick(d, pos, &d->faults_slow);
+}
+
 sd_err_t sd_drive_enable(sd_drive_t *d, bool on)
 {
     if (d == 0 || !d->initialised) return SD_ERR_STATE;
@@ -272,9 +328,10 @@ sd_err_t sd_drive_enable(sd_drive_t *d, bool on)
         d->traj.qs_active = 0;
         return SD_OK;
     }
-    if (d->faults) return SD_ERR_STATE;
+    if (d->faults | d->faults_slow) return SD_ERR_STATE;
     if (d->enabled) return SD_OK;
     reset_loops(d);
+    d->inv_vbus_q40 = inv_vbus(d);   /* for the split fast path; sd_drive_tick recomputes it anyway */
     d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
     sd_traj_hold(&d->traj, d->pos_act_um);
     d->pos_ref_um = d->pos_act_um;
@@ -349,7 +406,7 @@ sd_err_t sd_drive_set_posctrl(sd_drive_t *d, sd_posctrl_t ctrl)
 
 uint32_t sd_drive_faults(const sd_drive_t *d)
 {
-    return d->faults;
+    return d->faults | d->faults_slow;
 }
 
 uint32_t sd_drive_fault_reset(sd_drive_t *d)
@@ -362,7 +419,8 @@ uint32_t sd_drive_fault_reset(sd_drive_t *d)
     still |= sd_prot_vbus(d->vbus_mv, c->vbus_min_mv, c->vbus_max_mv);
     still |= (sd_drive_validate(c) == SD_OK) ? 0 : SD_FAULT_CONFIG;
     /* the following error goes with the reference, which enable resets */
-    d->faults &= still;
+    d->faults = (d->faults | d->faults_slow) & still;
+    d->faults_slow = 0;
     sd_prot_init(&d->prot);
     return d->faults;
 }
@@ -391,7 +449,7 @@ void sd_drive_signals(const sd_drive_t *d, sd_signals_t *s)
         s->ki_q16 = d->pid.ki_q16;
         s->kd_q16 = d->pid.kd_q16;
     }
-    s->faults = d->faults;
+    s->faults = d->faults | d->faults_slow;
     s->enabled = d->enabled;
     s->mode = d->mode;
     s->posctrl = d->posctrl;

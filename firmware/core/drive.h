@@ -48,6 +48,8 @@ struct sd_drive {
     int32_t  pos_act_um;
     int32_t  pos_ref_um;
     uint32_t faults;
+    uint32_t faults_slow;           /* latched by sd_drive_slow_step, merged by the fast path */
+    int32_t  slow_pos_counts;       /* encoder position at the tick the slow loops fell due */
     uint32_t tick_count;
     uint8_t  enabled, mode, posctrl, initialised;
 };

@@ -170,4 +170,16 @@ void     sd_drive_set_bp_learning(sd_drive_t *d, bool on);
  * row-major; n must be >= 35. Returns the count written. */
 uint32_t sd_drive_bp_weights(const sd_drive_t *d, int32_t *w_q24, uint32_t n);
 
+/* Split tick for a target that runs the slow loops outside the current-loop
+ * interrupt (docs/host-api.md, "Split tick"). sd_drive_tick_fast: samples,
+ * protections, decimation counters and FOC with the iq reference the slow
+ * loops last produced; returns the SD_SLOW_* bits of the loops now due.
+ * sd_drive_slow_step(due): runs those loops (position before speed) on the
+ * encoder position of the tick they fell due; it must finish before the next
+ * non-zero due. Their result reaches the FOC one tick later than in
+ * sd_drive_tick. Use one form or the other on a drive, not both. */
+enum { SD_SLOW_SPEED = 1, SD_SLOW_POSITION = 2 };
+uint32_t sd_drive_tick_fast(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t *out);
+void     sd_drive_slow_step(sd_drive_t *d, uint32_t due);
+
 #endif

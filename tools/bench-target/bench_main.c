@@ -4,7 +4,9 @@
  * count_trace.py counts the trace lines between the two and subtracts the
  * empty-region baseline (bm_empty). Built from the target image's objects
  * and flags; the 20 kHz interrupt is the real ADC_IRQHandler (isr.c), pended
- * through NVIC STIR, fed from recorded inputs (QEMU models neither the ADC
+ * through NVIC STIR, fed from recorded inputs. The slow step it hands on is the
+ * real PendSV_Handler: held off by BASEPRI while the IRQ is measured, then
+ * released and measured on its own (bm_sv_*); fed from recorded inputs (QEMU models neither the ADC
  * injected group nor TIM1, so the port's read callbacks return the recorded
  * samples instead of the registers - the same number of calls and stores). */
 #include <stdint.h>
@@ -35,10 +37,14 @@ MARK(foc)
 MARK(speed)
 MARK(pid)
 MARK(bppid)
-MARK(isr_foc)       /* 20 kHz IRQ, current loop only */
-MARK(isr_speed)     /* ... with the speed loop (every speed_div ticks) */
-MARK(isr_pos)       /* ... with speed and position (BP-PID) loops: the worst case */
+MARK(isr_first)     /* the first IRQ after reset: encoder's absolute init (fm_wrap_u), drive off */
+MARK(isr_foc)       /* 20 kHz IRQ (fast path), no slow loop due */
+MARK(isr_speed)     /* ... the speed loop falls due (every speed_div ticks): mask stored, PendSV pended */
+MARK(isr_pos)       /* ... speed and position fall due (every pos_div ticks) */
 MARK(isr_empty)     /* STIR of a disabled IRQ: the pend sequence without a handler */
+MARK(sv_speed)      /* PendSV released: slow step, speed loop */
+MARK(sv_pos)        /* PendSV released: slow step, position (BP-PID) + speed loop */
+MARK(sv_empty)      /* the same BASEPRI release with nothing pending */
 MARK(rd_replay)     /* the bench's read callbacks (ADC + encoder) */
 MARK(rd_hw)         /* the image's read callbacks: ADC1 JDR1..3 and TIM5 CNT registers */
 MARK(co_nmt)
@@ -169,8 +175,11 @@ static void bench_isr(void)
     (void)tgt_pwm_init(20000u, 500u);       /* TIM1 absent under QEMU: compare writes go nowhere */
     tgt_isr_ctl.port = &port;
     tgt_isr_ctl.drive = d;
+    tgt_ctl_init_prio();
     NVIC_IPR_BYTE(IRQ_ADC) = 0x10u;
     REG32(NVIC_ISER(IRQ_ADC / 32)) = 1u << (IRQ_ADC % 32);
+    /* BASEPRI at PendSV's level: the ADC IRQ (0x10) still preempts, PendSV waits */
+    __asm volatile("msr basepri, %0" ::"r"(TGT_PENDSV_PRIO) : "memory");
 
     int h = hx_open_read("bench_vectors.bin");
     if (h < 0) fail("cannot open bench_vectors.bin");
@@ -187,12 +196,21 @@ static void bench_isr(void)
         else if (cmd == BX_CMD_POSCTRL) (void)sd_drive_set_posctrl(d, (sd_posctrl_t)a0);
         else if (cmd == BX_CMD_POSITION) (void)sd_drive_set_position_um(d, a0, a1, (uint32_t)a2);
         /* which loops this tick runs: the drive's own decimation counters (drive.h) */
-        if (d->pos_cnt + 1u >= cfg.pos_div) bm_isr_pos();
+        if (!d->enc.valid) bm_isr_first();
+        else if (d->pos_cnt + 1u >= cfg.pos_div) bm_isr_pos();
         else if (d->speed_cnt + 1u >= cfg.speed_div) bm_isr_speed();
         else bm_isr_foc();
         REG32(NVIC_STIR) = IRQ_ADC;
         __asm volatile("dsb\n isb" ::: "memory");
         bm_end();
+        uint32_t due = tgt_isr_ctl.slow_due;
+        if (due & SD_SLOW_POSITION) bm_sv_pos();
+        else if (due) bm_sv_speed();
+        else bm_sv_empty();
+        __asm volatile("msr basepri, %0\n isb" ::"r"(0u) : "memory");
+        __asm volatile("msr basepri, %0" ::"r"(TGT_PENDSV_PRIO) : "memory");
+        bm_end();
+        if (due && tgt_isr_ctl.slow_due) fail("PendSV did not take the due mask");
         if (k % 64u == 0u) {
             bm_isr_empty();
             REG32(NVIC_STIR) = 60u;          /* DMA2 stream 4: never enabled */
@@ -201,6 +219,8 @@ static void bench_isr(void)
         }
     }
     hx_close(h);
+    __asm volatile("msr basepri, %0" ::"r"(0u) : "memory");
+    if (tgt_isr_ctl.slow_overruns != 0u) fail("slow step overrun in the bench");
     bench_reads(&port);
     sd_signals_t s;
     sd_drive_signals(d, &s);

@@ -22,9 +22,12 @@ METRICS = [
     ("speed", "speed_step", None, "sd_speed_step: speed PI"),
     ("pid", "pid_step", None, "sd_pid_step: position PID with filtered D"),
     ("bppid", "bppid_step", 600, "sd_bppid_step: 3-5-3 network forward + learning + incremental PID"),
-    ("isr_foc", "isr_current_only", None, "ADC IRQ, current loop only"),
-    ("isr_speed", "isr_with_speed", None, "ADC IRQ, current + speed loop"),
-    ("isr_pos", "isr_with_speed_pos", None, "ADC IRQ, current + speed + BP-PID position loop"),
+    ("isr_first", "isr_first_sample", None, "first ADC IRQ after reset: encoder absolute init, drive off (once)"),
+    ("isr_foc", "isr_fast_no_slow_due", None, "ADC IRQ (sd_drive_tick_fast), no slow loop due"),
+    ("isr_speed", "isr_fast_speed_due", None, "ADC IRQ (fast path), speed loop due: 1/vbus, snapshot, PendSV pended"),
+    ("isr_pos", "isr_fast_speed_pos_due", None, "ADC IRQ (fast path), speed + position due"),
+    ("sv_speed", "pendsv_slow_speed", None, "PendSV: sd_drive_slow_step, speed loop (5 kHz)"),
+    ("sv_pos", "pendsv_slow_speed_pos", None, "PendSV: sd_drive_slow_step, BP-PID position + speed loop (1 kHz)"),
     ("co_nmt", "canopen_nmt_start", None, "NMT start: rx + process + tx drain"),
     ("co_sdo", "canopen_sdo_upload", None, "SDO expedited upload: rx + process + reply"),
     ("co_sync", "canopen_sync", None, "SYNC: rx + process + TPDOs"),
@@ -105,11 +108,12 @@ def main():
     counts, lines, secs = run(args, addr)
     base = statistics.median(counts["empty"])
     isr_base = statistics.median(counts.get("isr_empty", [base]))
+    sv_base = statistics.median(counts.get("sv_empty", [base]))
     rows = []
     for mark, metric, budget, what in METRICS:
         if mark not in counts:
             continue
-        sub = isr_base if mark.startswith("isr_") else base
+        sub = isr_base if mark.startswith("isr_") else sv_base if mark.startswith("sv_") else base
         v = [c - sub for c in counts[mark]]
         row = {"bench": "target-m4", "metric": metric, "unit": "instructions", "calls": len(v),
                "mean": round(statistics.mean(v), 1), "min": min(v), "max": max(v), "what": what}
@@ -117,13 +121,16 @@ def main():
             row["budget"] = budget
             row["within_budget"] = max(v) <= budget
         rows.append(row)
-    isr = [r for r in rows if r["metric"].startswith("isr_")]
+    # the 20 kHz worst case in operation; the one-off first sample is its own row
+    isr = [r for r in rows if r["metric"].startswith("isr_") and r["metric"] != "isr_first_sample"]
+    sv = {r["metric"]: r for r in rows if r["metric"].startswith("pendsv_")}
     if isr:
         worst = max(isr, key=lambda r: r["max"])
         rows.append({"bench": "target-m4", "metric": "isr_20khz_worst", "unit": "instructions",
                      "max": worst["max"], "from": worst["metric"], "budget": ISR_BUDGET,
                      "within_budget": worst["max"] <= ISR_BUDGET,
-                     "what": "worst ADC IRQ over the replay; budget 10 % of 8400 cycles at 168 MHz"})
+                     "what": "worst ADC IRQ over the replay (fast path; slow loops in PendSV, rows "
+                             "pendsv_*); budget 10 % of 8400 cycles at 168 MHz"})
     if isr and "rd_hw" in counts and "rd_replay" in counts:
         # the bench feeds the IRQ through replay callbacks; restate the worst
         # case with the image's register-reading callbacks instead
@@ -132,6 +139,14 @@ def main():
         rows.append({"bench": "target-m4", "metric": "isr_20khz_worst_hw", "unit": "instructions",
                      "max": hw, "budget": ISR_BUDGET, "within_budget": hw <= ISR_BUDGET,
                      "what": f"isr_20khz_worst with the register reads of the real port ({delta:+g})"})
+    if isr and "pendsv_slow_speed_pos" in sv:
+        # nothing hidden: the 1 ms slot's worst tick = its IRQ + the slow step it hands on
+        pos = next((r for r in rows if r["metric"] == "isr_fast_speed_pos_due"), worst)
+        tot = pos["max"] + sv["pendsv_slow_speed_pos"]["max"]
+        rows.append({"bench": "target-m4", "metric": "tick_with_slow_step_worst", "unit": "instructions",
+                     "max": tot, "budget": 8400, "within_budget": tot <= 8400,
+                     "what": "isr_fast_speed_pos_due + pendsv_slow_speed_pos: one 50 us period's CPU "
+                             "when the position loop runs (the slow step must end before the next due, 200 us)"})
     for r in rows:
         print(json.dumps(r))
     print(f"{'metric':24s} {'calls':>5s} {'mean':>8s} {'max':>6s} {'budget':>6s}", file=sys.stderr)
@@ -140,7 +155,7 @@ def main():
               f"{r.get('budget', ''):>6} {'' if 'within_budget' not in r else ('ok' if r['within_budget'] else 'OVER')}",
               file=sys.stderr)
     print(f"bench-target: {lines} traced instructions in {secs:.1f} s "
-          f"(baseline {base}, IRQ pend sequence {isr_base})", file=sys.stderr)
+          f"(baseline {base}, IRQ pend sequence {isr_base}, PendSV release {sv_base})", file=sys.stderr)
     return 0
 
 

@@ -1,14 +1,22 @@
 #include "control.h"
 #include "pwm.h"
+#include "f405_regs.h"
 
-void tgt_ctl_step(tgt_ctl_t *c)
+#define TGT_ICSR_PENDSVSET (1u << 28)  /* SCB ICSR: set PendSV pending */
+
+void tgt_ctl_init_prio(void)
+{
+    REG32(SCB_BASE + SCB_SHPR3) = (REG32(SCB_BASE + SCB_SHPR3) & 0xFF00FFFFu) | (TGT_PENDSV_PRIO << 16);
+}
+
+uint32_t tgt_ctl_step(tgt_ctl_t *c)
 {
     const sd_port_t *p = c->port;
     sd_tick_in_t in;
     sd_tick_out_t out;
     p->read_adc(p->ctx, &in.adc_ia, &in.adc_ib, &in.adc_vbus);
     in.enc_count = p->read_encoder(p->ctx);
-    sd_drive_tick(c->drive, &in, &out);
+    uint32_t due = sd_drive_tick_fast(c->drive, &in, &out);
     if (tgt_pwm_break_latched()) {
         /* The timer already forced the bridge off; keep the drive's own state
          * in line so it does not wind up its integrators against a dead stage. */
@@ -17,5 +25,29 @@ void tgt_ctl_step(tgt_ctl_t *c)
         c->break_stops++;
     }
     p->write_pwm(p->ctx, out.duty_q15, out.pwm_enable != 0u);
+    if (due) {
+        /* the previous slow step still running, or its mask not yet taken:
+         * merge (nothing is dropped, but it runs late) and count it */
+        if (c->slow_busy || c->slow_due) c->slow_overruns++;
+        c->slow_due |= due;
+        REG32(SCB_BASE + SCB_ICSR) = TGT_ICSR_PENDSVSET;
+    }
     c->ticks++;
+    return due;
+}
+
+void tgt_ctl_slow(tgt_ctl_t *c)
+{
+    /* PendSV is below the ADC IRQ: take the mask with the ADC IRQ masked
+     * (BASEPRI) so a due arriving in between is neither lost nor run twice */
+    uint32_t old;
+    __asm volatile("mrs %0, basepri" : "=r"(old));
+    __asm volatile("msr basepri, %0" ::"r"(0x10u) : "memory");
+    uint32_t due = c->slow_due;
+    c->slow_due = 0u;
+    c->slow_busy = 1u;
+    __asm volatile("msr basepri, %0" ::"r"(old) : "memory");
+    if (due) sd_drive_slow_step(c->drive, due);
+    c->slow_busy = 0u;
+    c->slow_runs++;
 }

@@ -127,6 +127,7 @@ int main(void)
 #if TGT_HAVE_CORE
     tgt_isr_ctl.port = &g_port;
     tgt_isr_ctl.drive = drive;
+    tgt_ctl_init_prio();            /* PendSV (slow loops) below the ADC IRQ */
 #endif
     uint32_t dead_ns = 0u;
     (void)tgt_pwm_dtg(TGT_DEAD_NS, &dead_ns);
@@ -203,6 +204,9 @@ int main(void)
             say_kv(" tx=", cs.tx_frames);
             say(" faults=0x");
             tgt_usart_put_hex(faults, 4u);
+#if TGT_HAVE_CORE
+            say_kv(" slow_ovr=", tgt_isr_ctl.slow_overruns);
+#endif
 #if TGT_HAVE_NODE
             if (node) {
                 say_kv(" nmt=", sd_node_nmt_state(node));

@@ -276,6 +276,108 @@ static void test_garbage_inputs_never_crash(void)
     }
 }
 
+/* Split tick (sd_drive_tick_fast + sd_drive_slow_step right after it) against
+ * sd_drive_tick on the same inputs, closed loop (the motor driven by the split
+ * drive's PWM), PID and BP-PID. The equality that holds:
+ * - every slow-loop quantity (position/speed references and actuals, iq
+ *   reference, gains, BP weights, faults) is bit-identical after each tick,
+ *   because the slow step runs on the encoder snapshot of the tick it fell due;
+ * - the split's PWM equals a FOC stepped with sd_drive_tick's measurements and
+ *   the iq reference sd_drive_tick had one tick earlier (FOC runs before the
+ *   slow step in the split). vbus is constant here, so the once-per-speed-period
+ *   1/vbus of the fast path equals sd_drive_tick's every-tick one;
+ * - due carries SD_SLOW_SPEED every speed_div and SD_SLOW_POSITION every
+ *   pos_div ticks. And the split still tracks the 10 mm step. */
+static sd_drive_t DS;
+
+static void test_split_tick_equals_tick_with_one_tick_delay(void)
+{
+    for (int ctrl = 0; ctrl < 2; ctrl++) {
+        fresh();
+        TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_init(&DS, &C));
+        motor_t m = { 0, 0, 0, 0 };
+        sd_tick_in_t in;
+        sd_tick_out_t oa, ob;
+        sd_foc_t ref;
+        uint32_t n_speed = 0, n_pos = 0;
+        for (int k = 0; k < 4000; k++) {
+            if (k == 10) {
+                TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_posctrl(&D, (sd_posctrl_t)ctrl));
+                TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_posctrl(&DS, (sd_posctrl_t)ctrl));
+                TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&D, true));
+                TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&DS, true));
+                TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_position_um(&D, 10000, 0, 100000));
+                TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_set_position_um(&DS, 10000, 0, 100000));
+                ref = DS.foc;
+            }
+            sense(&m, &in);
+            int32_t iq_prev = D.iq_ref_ma;
+            sd_drive_tick(&D, &in, &ob);
+            uint32_t due = sd_drive_tick_fast(&DS, &in, &oa);
+            uint32_t want = ((k + 1) % C.pos_div == 0 ? SD_SLOW_POSITION : 0u) |
+                            ((k + 1) % C.speed_div == 0 ? SD_SLOW_SPEED : 0u);
+            TEST_ASSERT_EQUAL_UINT32(want, due);
+            n_speed += (due & SD_SLOW_SPEED) != 0;
+            n_pos += (due & SD_SLOW_POSITION) != 0;
+            TEST_ASSERT_EQUAL_UINT8(ob.pwm_enable, oa.pwm_enable);
+            if (D.enabled) {
+                sd_foc_step(&ref, D.ia_ma, D.ib_ma, D.enc.theta_e, D.vbus_mv, D.inv_vbus_q40, 0, iq_prev);
+                TEST_ASSERT_EQUAL_UINT16_ARRAY(ref.duty_q15, oa.duty_q15, 3);
+            }
+            sd_drive_slow_step(&DS, due);
+            sd_signals_t a, b;
+            sd_drive_signals(&D, &b);
+            sd_drive_signals(&DS, &a);
+            TEST_ASSERT_EQUAL_INT32(b.pos_ref_um, a.pos_ref_um);
+            TEST_ASSERT_EQUAL_INT32(b.pos_act_um, a.pos_act_um);
+            TEST_ASSERT_EQUAL_INT32(b.speed_ref_mrad_s, a.speed_ref_mrad_s);
+            TEST_ASSERT_EQUAL_INT32(b.speed_act_mrad_s, a.speed_act_mrad_s);
+            TEST_ASSERT_EQUAL_INT32(b.iq_ref_ma, a.iq_ref_ma);
+            TEST_ASSERT_EQUAL_INT32(b.kp_q16, a.kp_q16);
+            TEST_ASSERT_EQUAL_INT32(b.ki_q16, a.ki_q16);
+            TEST_ASSERT_EQUAL_INT32(b.kd_q16, a.kd_q16);
+            TEST_ASSERT_EQUAL_UINT32(b.faults, a.faults);
+            TEST_ASSERT_EQUAL_UINT32(b.tick_count, a.tick_count);
+            motor_step(&m, oa.duty_q15, oa.pwm_enable, 50e-6);
+        }
+        TEST_ASSERT_EQUAL_UINT32(4000 / C.speed_div, n_speed);
+        TEST_ASSERT_EQUAL_UINT32(4000 / C.pos_div, n_pos);
+        int32_t wa[35], wb[35];
+        sd_drive_bp_weights(&D, wb, 35);
+        sd_drive_bp_weights(&DS, wa, 35);
+        TEST_ASSERT_EQUAL_INT32_ARRAY(wb, wa, 35);
+        sd_signals_t a;
+        sd_drive_signals(&DS, &a);
+        TEST_ASSERT_EQUAL_UINT32(0, a.faults);
+        TEST_ASSERT_EQUAL_UINT8(1, a.enabled);
+        TEST_ASSERT_INT_WITHIN(50, 10000, a.pos_act_um);     /* 0.1 s after the 0.1 s ramp */
+    }
+}
+
+/* A fault the slow step finds is visible at once and stops the bridge on the
+ * next fast tick (the slow step keeps it apart from the fast path's faults). */
+static void test_split_slow_fault_latches(void)
+{
+    fresh();
+    sd_tick_in_t in = { 2048, 2048, 2822, 250000 };      /* 101.7 mm: beyond the stroke limit */
+    sd_tick_out_t o;
+    for (int k = 0; k < 40; k++) sd_drive_slow_step(&D, sd_drive_tick_fast(&D, &in, &o));
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&D, true));
+    uint32_t due = 0;
+    while (!(due & SD_SLOW_POSITION)) {
+        due = sd_drive_tick_fast(&D, &in, &o);
+        TEST_ASSERT_EQUAL_UINT8(1, o.pwm_enable);
+    }
+    sd_drive_slow_step(&D, due);
+    TEST_ASSERT_TRUE(sd_drive_faults(&D) & SD_FAULT_STROKE_LIMIT);
+    TEST_ASSERT_EQUAL_INT(SD_ERR_STATE, sd_drive_enable(&D, true));
+    (void)sd_drive_tick_fast(&D, &in, &o);
+    TEST_ASSERT_EQUAL_UINT8(0, o.pwm_enable);
+    TEST_ASSERT_TRUE(D.faults & SD_FAULT_STROKE_LIMIT);   /* merged into the drive's own word */
+    TEST_ASSERT_EQUAL_UINT32(0, D.faults_slow);
+    TEST_ASSERT_TRUE(sd_drive_fault_reset(&D) & SD_FAULT_STROKE_LIMIT);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -291,5 +393,7 @@ int main(void)
     RUN_TEST(test_quick_stop_and_velocity_mode);
     RUN_TEST(test_posctrl_switch_bumpless_and_weights);
     RUN_TEST(test_garbage_inputs_never_crash);
+    RUN_TEST(test_split_tick_equals_tick_with_one_tick_delay);
+    RUN_TEST(test_split_slow_fault_latches);
     return UNITY_END();
 }
