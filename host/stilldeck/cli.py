@@ -348,10 +348,25 @@ def cmd_move(args, conn):
         delay = t0 + k * cyc - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+    # A synchronous RPDO takes effect at the SYNC after it (and SYNC wins
+    # arbitration over an RPDO queued beside it): keep the SYNC going, target
+    # held, until the leg is there or the settle time is up.
+    tol_um = int(round(args.tolerance * 1000))
+    settle_end = time.monotonic() + args.settle
     actual = conn.read_int(n, 0x6064, 0, "<i")
     sw = _statusword(conn, n)
+    while abs(actual - target_um) > tol_um and not sw & 0x08 and time.monotonic() < settle_end:
+        conn.send(0x300 + n, struct.pack("<ii", target_um, 0))
+        conn.send(0x080, b"")
+        time.sleep(cyc)
+        actual = conn.read_int(n, 0x6064, 0, "<i")
+        sw = _statusword(conn, n)
     if sw & 0x08:
         raise NodeFault(f"node {n} faulted during the move ({_fault_detail(conn, n)})")
+    if abs(actual - target_um) > tol_um:
+        raise StillDeckError(f"node {n} stopped at {actual / 1000:.3f} mm, "
+                             f"{(actual - target_um) / 1000:+.3f} mm from the target {target_um / 1000:.3f} mm "
+                             f"(tolerance {args.tolerance} mm, settle {args.settle} s)")
     _emit(args, {"node": n, "start_um": start, "target_um": target_um, "actual_um": actual,
                  "error_um": actual - target_um},
           f"node {n}: {start / 1000:.3f} -> {actual / 1000:.3f} mm (target {target_um / 1000:.3f}, "
@@ -716,6 +731,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("position_mm", type=float, help="stroke from mid-stroke in mm (-100..100)")
     s.add_argument("--speed", type=positive(), default=20.0, help="mean speed in mm/s (default 20)")
     s.add_argument("--cycle-ms", type=positive(), default=5.0, help="SYNC cycle in ms (default 5)")
+    s.add_argument("--tolerance", type=positive(), default=0.1,
+                   help="position error in mm accepted at the end (default 0.1)")
+    s.add_argument("--settle", type=positive(), default=2.0,
+                   help="seconds to wait for the leg to reach the target after the ramp (default 2)")
     s.set_defaults(func=cmd_move)
 
     s = sub.add_parser("monitor", parents=[common], help="live table of the legs")

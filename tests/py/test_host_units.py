@@ -198,3 +198,42 @@ def test_mru_and_rpdo_frames_match_the_dbc():
     assert got["mru_counter"] == 77 and got["mru_status"] == 1
     rp = db.get_message_by_frame_id(0x303).decode(struct.pack("<ii", -12345, 6789))
     assert (rp["target_position_3"], rp["velocity_offset_3"]) == (-12345, 6789)
+
+
+class _FakeLegConn:
+    """A CSP leg seen through the CLI's connection: RPDO2 targets take effect
+    at the next SYNC; `stuck` legs (braked, or not operational) never move."""
+
+    def __init__(self, stuck=False):
+        self.stuck = stuck
+        self.pos = 0
+        self.pending = None
+        self.syncs = 0
+
+    def read_int(self, node, index, sub, fmt):
+        return {0x6041: 0x0237, 0x6061: 8, 0x6064: self.pos}[index]
+
+    def send(self, can_id, data):
+        if can_id == 0x300 + 1:
+            self.pending = struct.unpack("<ii", data)[0]
+        elif can_id == 0x080:
+            self.syncs += 1
+            if self.pending is not None and not self.stuck:
+                self.pos = self.pending
+
+
+def _move_args(**kw):
+    import argparse
+    a = dict(node=1, position_mm=2.0, speed=200.0, cycle_ms=1.0, tolerance=0.1, settle=0.2, json=True)
+    a.update(kw)
+    return argparse.Namespace(**a)
+
+
+def test_move_reaches_target_and_reports_a_stuck_leg(capsys):
+    from stilldeck.cli import cmd_move
+    from stilldeck.errors import StillDeckError
+    conn = _FakeLegConn()
+    cmd_move(_move_args(), conn)
+    assert conn.pos == 2000 and '"actual_um": 2000' in capsys.readouterr().out
+    with pytest.raises(StillDeckError, match="from the target"):
+        cmd_move(_move_args(), _FakeLegConn(stuck=True))
