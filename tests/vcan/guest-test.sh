@@ -116,7 +116,7 @@ if command -v stilldeck-emu >/dev/null && command -v stilldeck >/dev/null; then
     batch=(@sdo sdo read 1 0x1018:4 :: @nmt nmt start :: @state state 1 enabled ::)
     for n in 2 3 4 5 6; do batch+=("@enable$n" state "$n" enabled ::); done
     batch+=(@brakes '!wait-frames' 0x1B0 100 60 ::
-            @move move 1 2 --speed 20 --cycle-ms 20 :: @caughtup '!wait-frames' 0x1B0 20 60 ::
+            @move move 1 2 --speed 20 --cycle-ms 20 --settle 30 :: @caughtup '!wait-frames' 0x1B0 20 60 ::
             @sync '!send' 0x080 :: @settle '!wait-frames' 0x1B0 200 90 ::
             @position sdo read 1 0x6064:0 ::)
     for n in 1 2 3 4 5 6; do batch+=("@hb$n" sdo write "$n" 0x1017:0 100 ::); done
