@@ -304,10 +304,10 @@ uint32_t sd_drive_tick_fast(sd_drive_t *d, const sd_tick_in_t *in, sd_tick_out_t
     uint32_t fs = d->faults_slow;
     if (fs) { d->faults |= fs; d->faults_slow = 0; }
     uint32_t due = protect_and_count(d);
-    /* 1/vbus once per speed period while enabled (the bus moves far slower
-     * than 200 us; the reciprocal costs ~50 Cortex-M4 instructions), every tick
-     * while off (that path has no FOC to pay for); sd_drive_enable sets it too */
-    if ((due & SD_SLOW_SPEED) || !d->enabled) d->inv_vbus_q40 = inv_vbus(d);
+    /* 1/vbus once per speed period (the bus moves far slower than 200 us; the
+     * reciprocal costs ~50 Cortex-M4 instructions); sd_drive_enable sets it
+     * from the last measured bus; 0 = never set (enabled before any tick) */
+    if ((due & SD_SLOW_SPEED) || (d->enabled && d->inv_vbus_q40 == 0)) d->inv_vbus_q40 = inv_vbus(d);
     if (due) d->slow_pos_counts = d->enc.pos_counts;
     foc_out(d, out);
     return due;
@@ -331,7 +331,9 @@ sd_err_t sd_drive_enable(sd_drive_t *d, bool on)
     if (d->faults | d->faults_slow) return SD_ERR_STATE;
     if (d->enabled) return SD_OK;
     reset_loops(d);
-    d->inv_vbus_q40 = inv_vbus(d);   /* for the split fast path; sd_drive_tick recomputes it anyway */
+    /* for the split fast path, once the bus has been measured (sd_drive_tick
+     * recomputes it every tick anyway) */
+    if (d->tick_count) d->inv_vbus_q40 = inv_vbus(d);
     d->pos_act_um = counts_to_um(d, d->enc.pos_counts);
     sd_traj_hold(&d->traj, d->pos_act_um);
     d->pos_ref_um = d->pos_act_um;

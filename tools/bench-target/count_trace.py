@@ -121,8 +121,8 @@ def main():
             row["budget"] = budget
             row["within_budget"] = max(v) <= budget
         rows.append(row)
-    # the 20 kHz worst case in operation; the one-off first sample is its own row
-    isr = [r for r in rows if r["metric"].startswith("isr_") and r["metric"] != "isr_first_sample"]
+    # every ADC IRQ counts, the one-off first sample after reset included
+    isr = [r for r in rows if r["metric"].startswith("isr_")]
     sv = {r["metric"]: r for r in rows if r["metric"].startswith("pendsv_")}
     if isr:
         worst = max(isr, key=lambda r: r["max"])

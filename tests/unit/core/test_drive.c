@@ -378,6 +378,36 @@ static void test_split_slow_fault_latches(void)
     TEST_ASSERT_TRUE(sd_drive_fault_reset(&D) & SD_FAULT_STROKE_LIMIT);
 }
 
+/* The split's 1/vbus: set at enable from the last measured bus, on the first
+ * enabled tick if enabled before any tick, then once per speed period. */
+static void test_split_inv_vbus(void)
+{
+    fresh();
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_init(&DS, &C));
+    sd_tick_in_t in = { 2048, 2048, 2822, 0 };
+    sd_tick_out_t o;
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&DS, true));   /* before any tick */
+    TEST_ASSERT_EQUAL_UINT32(0, DS.inv_vbus_q40);
+    sd_drive_slow_step(&DS, sd_drive_tick_fast(&DS, &in, &o));
+    sd_drive_tick(&D, &in, &o);
+    TEST_ASSERT_EQUAL_UINT32(D.inv_vbus_q40, DS.inv_vbus_q40);
+    uint32_t at310 = DS.inv_vbus_q40;
+    in.adc_vbus = 3000;                                           /* 330 V */
+    uint32_t due = sd_drive_tick_fast(&DS, &in, &o);
+    TEST_ASSERT_EQUAL_UINT32(0, due);
+    TEST_ASSERT_EQUAL_UINT32(at310, DS.inv_vbus_q40);            /* held until the speed tick */
+    while (!((due = sd_drive_tick_fast(&DS, &in, &o)) & SD_SLOW_SPEED)) sd_drive_slow_step(&DS, due);
+    sd_drive_tick(&D, &in, &o);
+    TEST_ASSERT_EQUAL_UINT32(D.inv_vbus_q40, DS.inv_vbus_q40);
+    /* off -> on between ticks: from the last measured bus at once */
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&DS, false));
+    in.adc_vbus = 2600;
+    sd_drive_slow_step(&DS, sd_drive_tick_fast(&DS, &in, &o));
+    sd_drive_tick(&D, &in, &o);
+    TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&DS, true));
+    TEST_ASSERT_EQUAL_UINT32(D.inv_vbus_q40, DS.inv_vbus_q40);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -395,5 +425,6 @@ int main(void)
     RUN_TEST(test_garbage_inputs_never_crash);
     RUN_TEST(test_split_tick_equals_tick_with_one_tick_delay);
     RUN_TEST(test_split_slow_fault_latches);
+    RUN_TEST(test_split_inv_vbus);
     return UNITY_END();
 }
