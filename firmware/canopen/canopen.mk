@@ -33,18 +33,12 @@ CO_TEST_BINS := $(patsubst $(CO_TEST_DIR)/%.c,$(BUILD)/test/canopen/%,$(CO_TEST_
 # prerequisites are expanded: take the node sources by name.
 CO_FW_SRCS   := $(CORE_SRCS) $(CO_SRCS) $(sort $(wildcard firmware/app/node*.c))
 
-# The Unity copy vendored by Debian's cjson includes "../examples/unity_config.h";
-# an empty one under build/ satisfies it without touching the fetched files.
-CO_UNITY_CFG := $(BUILD)/test/canopen/unitycfg/examples/unity_config.h
-$(CO_UNITY_CFG):
-	@mkdir -p $(dir $@) $(BUILD)/test/canopen/unitycfg/inc && : > $@
-
 # The firmware sources are compiled once (sanitized) into an archive the tests link.
-CO_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 $(CO_INC) -I$(UNITY_DIR) -I$(BUILD)/test/canopen/unitycfg/inc
+CO_TEST_CFLAGS = $(CSTD) $(WARN) $(SAN) -g -O1 $(CO_INC) -I$(UNITY_DIR)
 CO_TEST_OBJS  := $(patsubst %.c,$(BUILD)/test/canopen/obj/%.o,$(CO_FW_SRCS) $(UNITY_DIR)/unity.c)
 CO_TEST_LIB   := $(BUILD)/test/canopen/libfw_san.a
 
-$(BUILD)/test/canopen/obj/%.o: %.c $(CO_HDRS) $(CORE_HDRS) $(CO_UNITY_CFG)
+$(BUILD)/test/canopen/obj/%.o: %.c $(CO_HDRS) $(CORE_HDRS) $(UNITY_DIR)/unity.c
 	@mkdir -p $(dir $@)
 	$(HOST_CC) $(CO_TEST_CFLAGS) -c $< -o $@
 

@@ -50,8 +50,7 @@ TGT_DRVTEST_SRCS := tests/qemu/drivers/test_target_drivers.c $(addprefix $(TGT_D
 TGT_DRVTEST_BIN  := $(BUILD)/test/target/test_target_drivers
 $(TGT_DRVTEST_BIN): $(TGT_DRVTEST_SRCS) $(wildcard $(TGT_DIR)/*.h) $(UNITY_DIR)/unity.c
 	@mkdir -p $(@D)
-	$(HOST_CC) $(CSTD) $(WARN) $(SAN) -g -O1 -Ifirmware/core -I$(TGT_DIR) -I$(UNITY_DIR) \
-	  -Itests/qemu/drivers/unity_shim/include -o $@ \
+	$(HOST_CC) $(CSTD) $(WARN) $(SAN) -g -O1 -Ifirmware/core -I$(TGT_DIR) -I$(UNITY_DIR) -o $@ \
 	  $(TGT_DRVTEST_SRCS) $(UNITY_DIR)/unity.c
 
 .PHONY: test-unit-target
