@@ -83,13 +83,15 @@ def _scenario_names():
 
 def _make_scenario(args, name=None):
     from .scenarios import make_scenario
+    name = name or args.scenario
     kw = {}
     for opt, key in (("hs", "hs"), ("tp", "tp"), ("heading", "heading_deg"), ("speed", "speed_mps")):
         v = getattr(args, opt, None)
-        if v is not None:
+        # compare runs every case: the sea options shape the irregular ones only
+        if v is not None and not (getattr(args, "func", None) is cmd_compare and not name.startswith("irregular")):
             kw[key] = v
     try:
-        return make_scenario(name or args.scenario, seed=args.seed, sensor=getattr(args, "sensor", "ideal"), **kw)
+        return make_scenario(name, seed=args.seed, sensor=getattr(args, "sensor", "ideal"), **kw)
     except ValueError as e:
         raise CliError(str(e)) from None
 
@@ -176,6 +178,13 @@ def cmd_compare(args):
     from . import report
     cases = _scenario_names()
     modes = ("predictive", "plain") if args.setpoints == "both" else (args.setpoints,)
+    if not args.no_write:
+        # find out now, not after all the runs, that the results cannot be written
+        out = Path(args.results).parent
+        try:
+            (out / "results").mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise CliError("cannot write results to %s: %s" % (args.results, e.strerror or e)) from None
     tables = {}
     for mode in modes:
         results = {}
@@ -188,6 +197,9 @@ def cmd_compare(args):
                 if getattr(args, "via_can", False):
                     ns.scenario, ns.controller, ns.json, ns.out = case, ctl, True, None
                     results[(case, ctl)] = _can_cli.run_via_can(ns)
+                    faults = results[(case, ctl)].get("faults")
+                    if faults and any(faults):
+                        print("warning: %s / %s over CAN: drive faults %s" % (case, ctl, faults), file=sys.stderr)
                 else:
                     results[(case, ctl)] = run_direct(ns, case, ctl)
                     _warn_faults(results[(case, ctl)])

@@ -198,6 +198,9 @@ class RunResult:
              "duration_s": self.duration_s, "wall_s": round(self.wall_s, 3),
              "realtime_factor": round(self.duration_s / self.wall_s, 2) if self.wall_s > 0 else None}
         d.update(self.metrics())
+        # a faulted drive makes the figures meaningless: say so in the machine output too
+        d["faults"] = [int(f) for f in self.faults]
+        d["range_errors"] = int(self.range_errors)
         return d
 
 

@@ -352,7 +352,13 @@ def main(argv=None):
         print(f"  compensate: cycles {comp['cycles']}, overruns {comp['overruns']}, MRU lost {comp['mru_lost']}, "
               f"latency estimate {comp['latency_est_ms']:.2f} ms, scheduling {comp['scheduling']}")
         return 0
-    rows = compare_direct(args.duration, args.cases.split(",") if args.cases else None)
+    cases = args.cases.split(",") if args.cases else None
+    if cases:
+        from .scenarios import SCENARIOS
+        bad = [c for c in cases if c not in SCENARIOS]
+        if bad:
+            ap.error("unknown scenario %s; choose from %s" % (", ".join(bad), ", ".join(SCENARIOS)))
+    rows = compare_direct(args.duration, cases)
     if args.json:
         print(json.dumps(rows))
     else:

@@ -74,7 +74,8 @@ def test_run_json_keys_and_out(tmp_path):
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert set(d) == {"scenario", "controller", "seed", "duration_s", "wall_s", "realtime_factor",
-                      "rmse", "max_abs", "uncompensated_rmse"}
+                      "rmse", "max_abs", "uncompensated_rmse", "faults", "range_errors"}
+    assert d["faults"] == [0] * 6 and d["range_errors"] == 0
     for k in ("rmse", "max_abs", "uncompensated_rmse"):
         assert set(d[k]) == {"heave_mm", "roll_deg", "pitch_deg"}
     assert d["scenario"] == "irregular" and d["seed"] == 5 and d["duration_s"] == 2.0
@@ -114,3 +115,19 @@ def test_bench_prints_one_json_line():
     assert d["realtime_factor"] > 0 and d["cpu_realtime_factor"] > 0
     assert set(d["by_scenario"]) == {"regular", "irregular"}
     assert d["current_loop_hz"] == 20000 and d["legs"] == 6
+
+
+@needs_libs
+def test_run_json_reports_drive_faults():
+    # 24 V on a 310 V drive: every leg latches bus under-voltage, and the JSON says so
+    p = _run("run", "--scenario", "regular", "--controller", "pid", "--duration", "1", "--vbus", "24", "--json")
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert all(f & 32 for f in d["faults"]), d["faults"]
+    assert "vbus_under" in p.stderr
+
+
+def test_compare_refuses_an_unwritable_results_path_before_running():
+    p = _run("compare", "--duration", "0.2", "--results", "/proc/nope/results.md", timeout=60)
+    assert p.returncode != 0 and "cannot write results" in p.stderr
+    assert "running" not in p.stderr
