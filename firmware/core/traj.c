@@ -1,6 +1,17 @@
 #include "traj.h"
 #include "fixmath.h"
 
+/* Bounds far beyond any leg (67 m/s, 537 m/s^2, 16 m per tick) that keep the
+ * Q16 products below 2^63 for any dt_us the configuration allows. */
+#define TRAJ_VEL_MAX_UM_S   ((int32_t)1 << 26)
+#define TRAJ_DEC_MAX_UM_S2  ((uint32_t)1 << 29)
+#define TRAJ_STEP_MAX_Q16   ((int64_t)1 << 40)
+
+static int32_t clamp_vel(int32_t v)
+{
+    return v > TRAJ_VEL_MAX_UM_S ? TRAJ_VEL_MAX_UM_S : v < -TRAJ_VEL_MAX_UM_S ? -TRAJ_VEL_MAX_UM_S : v;
+}
+
 void sd_traj_init(sd_traj_t *t, uint32_t dt_us)
 {
     t->dt_us = dt_us ? dt_us : 1;
@@ -25,7 +36,7 @@ void sd_traj_set_position(sd_traj_t *t, int32_t target_um, int32_t ff_um_s, uint
 {
     t->qs_active = 0;
     t->target_um = target_um;
-    t->ff_um_s = ff_um_s;
+    t->ff_um_s = clamp_vel(ff_um_s);
     int64_t tgt = (int64_t)target_um * 65536;
     if (interp_us == 0) {
         t->ref_um_q16 = tgt;
@@ -42,17 +53,21 @@ void sd_traj_set_position(sd_traj_t *t, int32_t target_um, int32_t ff_um_s, uint
 void sd_traj_set_velocity(sd_traj_t *t, int32_t vel_um_s)
 {
     t->qs_active = 0;
-    t->vel_sp_um_s = vel_um_s;
+    t->vel_sp_um_s = clamp_vel(vel_um_s);
 }
 
 void sd_traj_quick_stop(sd_traj_t *t, uint32_t decel_um_s2, uint8_t velocity_mode)
 {
     int64_t v;
+    if (decel_um_s2 > TRAJ_DEC_MAX_UM_S2) decel_um_s2 = TRAJ_DEC_MAX_UM_S2;
     if (velocity_mode) {
         v = (int64_t)t->vel_sp_um_s * 65536;
     } else {
         /* step per tick -> um/s */
-        v = (t->ticks_left ? t->step_um_q16 * 1000000 / (int64_t)t->dt_us : 0) + (int64_t)t->ff_um_s * 65536;
+        int64_t step = t->step_um_q16;
+        if (step > TRAJ_STEP_MAX_Q16) step = TRAJ_STEP_MAX_Q16;
+        if (step < -TRAJ_STEP_MAX_Q16) step = -TRAJ_STEP_MAX_Q16;
+        v = (t->ticks_left ? step * 1000000 / (int64_t)t->dt_us : 0) + (int64_t)t->ff_um_s * 65536;
     }
     t->qs_vel_um_s_q16 = v;
     t->qs_dec_q16 = (int64_t)decel_um_s2 * 65536 * t->dt_us / 1000000;

@@ -79,6 +79,23 @@ static void test_quick_stop_from_interpolation_negative(void)
     TEST_ASSERT_EQUAL_INT32(0, sd_traj_vel_um_s(&t, 0));
 }
 
+/* Extreme arguments through the API at the slowest loop period: defined
+ * (UBSan aborts this binary on any overflow) and still a stop. */
+static void test_extremes_are_defined(void)
+{
+    sd_traj_t t;
+    sd_traj_init(&t, 65000);
+    sd_traj_set_velocity(&t, INT32_MAX);
+    sd_traj_quick_stop(&t, UINT32_MAX, 1);
+    for (int k = 0; k < 10; k++) sd_traj_step(&t);
+    TEST_ASSERT_EQUAL_INT32(0, sd_traj_vel_um_s(&t, 1));
+    sd_traj_hold(&t, -2000000000);
+    sd_traj_set_position(&t, 2000000000, INT32_MIN, 65000);    /* a 4e9 um jump in one tick */
+    sd_traj_quick_stop(&t, UINT32_MAX, 0);
+    for (int k = 0; k < 10; k++) sd_traj_step(&t);
+    TEST_ASSERT_EQUAL_INT32(0, sd_traj_vel_um_s(&t, 0));
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -87,5 +104,6 @@ int main(void)
     RUN_TEST(test_feedforward_and_velocity);
     RUN_TEST(test_quick_stop_ramp);
     RUN_TEST(test_quick_stop_from_interpolation_negative);
+    RUN_TEST(test_extremes_are_defined);
     return UNITY_END();
 }
