@@ -160,6 +160,7 @@ void co_comm_written(co_t *co, const co_od_entry_t *e)
     } else if (e->index == 0x1016u) {
         co->hb_cons_active = 0;          /* monitoring starts with the next heartbeat */
         co->hb_cons_us = 0;
+        co->hb_lost = 0;
     } else if (e->index == 0x1017u) {
         co->hb_prod_us = 0;
     } else if (e->index == 0x1005u || e->index == 0x1006u) {

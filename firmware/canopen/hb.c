@@ -8,9 +8,11 @@ void co_hb_rx(co_t *co, const sd_can_frame_t *f)
     if ((cfg & 0xFFFFu) == 0u || id == 0u || (f->id & 0x7FFu) != 0x700u + id) return;
     if (f->dlc != 1u || f->rtr) { co->stats.ignored++; return; }
     co->hb_cons_us = 0;
-    if (!co->hb_cons_active) {
-        co->hb_cons_active = 1;
-        co_emcy_clear(co, 0x8130u);
+    co->hb_cons_active = 1;
+    if (co->hb_lost) {
+        co->hb_lost = 0;
+        /* 0x8130 also stands for SYNC loss: clear it only when both are back */
+        if (!co->sync_lost) co_emcy_clear(co, 0x8130u);
     }
 }
 
@@ -31,6 +33,7 @@ void co_hb_process(co_t *co, uint32_t dt_us)
         co->hb_cons_us += dt_us;
         if (co->hb_cons_us > cons_us) {
             co->hb_cons_active = 0;      /* re-armed by the next heartbeat */
+            co->hb_lost = 1;
             co_emcy_raise(co, 0x8130u, CO_ER_COMM, 0, CO_SRC_HEARTBEAT);
             if (co->app.comm_loss) co->app.comm_loss(co->app.ctx, CO_SRC_HEARTBEAT);
         }

@@ -26,6 +26,7 @@ void co_nmt_reset(co_t *co, uint8_t what)
     co->hb_prod_us = 0;
     co->hb_cons_us = 0;
     co->hb_cons_active = 0;
+    co->hb_lost = 0;
     co->sync_since_us = 0;
     co->sync_seen = 0;
     co->sync_lost = 0;

@@ -14,7 +14,7 @@ void co_sync_rx(co_t *co, const sd_can_frame_t *f)
     co->stats.sync_count++;
     if (co->sync_lost) {
         co->sync_lost = 0;
-        co_emcy_clear(co, 0x8130u);
+        if (!co->hb_lost) co_emcy_clear(co, 0x8130u);   /* shared with heartbeat loss */
     }
     if (co->nmt != CO_NMT_OPERATIONAL) return;
     co_pdo_sync(co);

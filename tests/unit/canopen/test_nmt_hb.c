@@ -150,6 +150,36 @@ static void test_sync_loss_with_fault_reaction(void)
     TEST_ASSERT_EQUAL_HEX16(0x0040, statusword() & 0x4F);
 }
 
+/* SYNC loss and heartbeat loss share EMCY 0x8130: the first heartbeat of the
+ * master must not clear a SYNC loss, and 0x8130 goes only when both are back. */
+static void test_sync_and_heartbeat_loss_share_the_code(void)
+{
+    sd_can_frame_t f;
+    uint8_t hb = 5;
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1006, 0, 10000, 4));            /* 10 ms */
+    TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1016, 1, 0x00010064, 4));       /* node 1, 100 ms */
+    enable_csp();
+    for (int k = 0; k < 3; k++) { sync_frame(); for (int i = 0; i < 10; i++) sd_node_process(N, 1000); }
+    drain();
+    for (int i = 0; i < 6; i++) sd_node_process(N, 1000);                  /* SYNC lost */
+    expect_frame(0x80 + ID, &f);
+    TEST_ASSERT_EQUAL_HEX16(0x8130, f.data[0] | f.data[1] << 8);
+    drain();
+    send(0x701, 1, &hb);                                                  /* first heartbeat */
+    for (int i = 0; i < 5; i++) sd_node_process(N, 1000);
+    TEST_ASSERT_FALSE(find_frame(0x80 + ID, 0));                           /* no EMCY reset */
+    TEST_ASSERT_NOT_EQUAL(0, rd(0x1001, 0));
+    for (int i = 0; i < 120; i++) sd_node_process(N, 1000);                /* heartbeat lost too */
+    drain();
+    send(0x701, 1, &hb);                                                  /* heartbeat back, SYNC not */
+    for (int i = 0; i < 5; i++) sd_node_process(N, 1000);
+    TEST_ASSERT_FALSE(find_frame(0x80 + ID, 0));
+    TEST_ASSERT_NOT_EQUAL(0, rd(0x1001, 0));
+    sync_frame();                                                         /* both back: reset */
+    expect_frame(0x80 + ID, &f);
+    TEST_ASSERT_EQUAL_HEX16(0x0000, f.data[0] | f.data[1] << 8);
+}
+
 static void test_emcy_disabled_by_cobid_bit31(void)
 {
     TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x1014, 0, 0x80000080 + ID, 4));
@@ -174,6 +204,7 @@ int main(void)
     RUN_TEST(test_heartbeat_producer);
     RUN_TEST(test_heartbeat_consumer_loss_quick_stop_and_emcy);
     RUN_TEST(test_sync_loss_with_fault_reaction);
+    RUN_TEST(test_sync_and_heartbeat_loss_share_the_code);
     RUN_TEST(test_emcy_disabled_by_cobid_bit31);
     return UNITY_END();
 }
