@@ -92,7 +92,7 @@ build: setup $(BUILD_TARGETS)
 test-c: setup $(TEST_C_TARGETS)
 
 test-py: setup $(PY_TEST_DEPS)
-	cd $(ROOT) && $(PYTEST) -q tests/py
+	cd $(ROOT) && STILLDECK_REQUIRE_LIBS=1 $(PYTEST) -q tests/py
 
 check-gen: setup $(CHECK_GEN_TARGETS)
 gen: setup $(GEN_TARGETS)
