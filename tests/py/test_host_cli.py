@@ -46,9 +46,17 @@ def served():
     proc = subprocess.Popen([PY, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port", str(port),
                              "--nodes", "1", "--duration", "100", "--quiet", "--scenario", "irregular"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    time.sleep(1.5)
-    if proc.poll() is not None:
-        pytest.fail("serve died: " + proc.stderr.read())
+    # ready when node 1 answers an SDO (not after a fixed sleep: the machine may be loaded)
+    deadline = time.monotonic() + 60
+    while True:
+        if proc.poll() is not None:
+            pytest.fail("serve died: " + proc.stderr.read())
+        if sd("sdo", "read", "1", "0x1000", port=port).returncode == 0:
+            break
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail("serve did not answer within 60 s")
+        time.sleep(0.2)
     yield port
     proc.terminate()
     out, err = proc.communicate(timeout=20)
