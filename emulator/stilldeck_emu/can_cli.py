@@ -113,12 +113,14 @@ def run_via_can(args) -> dict:
     from .cli import _make_scenario, _sim_config
     scen = _make_scenario(args)
     # --setpoints plain: the master sends the compensating pose of the newest
-    # sample as it is (no prediction over the pipeline latency)
-    lead_ms = 0.0 if getattr(args, "setpoints", "predictive") == "plain" else None
+    # sample as it is (no prediction over the pipeline latency, no velocity offset)
+    plain = getattr(args, "setpoints", "predictive") == "plain"
+    lead_ms = 0.0 if plain else None
     res, summary = via_can.run(scen, args.controller, seed=args.seed, duration_s=args.duration,
                                sim_config=_sim_config(args), cycle_ms=getattr(args, "cycle_ms", 5.0),
                                bitrate=getattr(args, "bitrate", 1_000_000), lead_ms=lead_ms,
-                               loss=getattr(args, "can_loss", 0.0), errors=getattr(args, "can_errors", 0.0))
+                               loss=getattr(args, "can_loss", 0.0), errors=getattr(args, "can_errors", 0.0),
+                               feedforward=not plain)
     d = res.to_json()
     d["via_can"] = True
     d.update(summary)

@@ -247,13 +247,14 @@ class CanLoop:
 
 
 def run(scenario, controller="pid", *, seed=0, duration_s=10.0, sim_config=None, cycle_ms=DEFAULT_CYCLE_MS,
-        chunk_s=DEFAULT_CHUNK_S, bitrate=1_000_000, lead_ms=None, progress=None, fw=None, loss=0.0, errors=0.0):
+        chunk_s=DEFAULT_CHUNK_S, bitrate=1_000_000, lead_ms=None, progress=None, fw=None, loss=0.0, errors=0.0,
+        feedforward=True):
     """One lockstep run over CAN; returns (RunResult, summary dict)."""
     from .sim import SimConfig, Simulation
     cfg = sim_config or SimConfig()
     cfg.chunk_s = chunk_s
     loop = CanLoop(scenario, seed=seed, bitrate=bitrate, cycle_ms=cycle_ms, chunk_s=chunk_s, ramp_s=cfg.ramp_s,
-                   lead_ms=lead_ms, fw=fw, loss=loss, errors=errors)
+                   lead_ms=lead_ms, fw=fw, loss=loss, errors=errors, master_kw={"feedforward": feedforward})
     sim = Simulation(scenario, controller, seed=seed, config=cfg, drive_factory=loop.nodes.drive_factory,
                      setpoint_source=loop, fw=loop.fw)
     res = sim.run(duration_s, progress=progress)

@@ -157,10 +157,11 @@ class CompensationMaster:
                  master_heartbeat_ms=100, consumer_timeout_ms=1000, sync_watchdog=False, tpdo2_every=4,
                  sdo_timeout_s=0.5, mru_timeout_s=0.1, mru_rate_hz=200.0, neutral_tolerance_um=1000,
                  heartbeat_timeout_s=1.0, tpdo_timeout_s=0.5, state_timeout_s=2.0,
-                 sync_phase_s=None, log=None):
+                 sync_phase_s=None, feedforward=True, log=None):
         if not 0.0005 <= cycle_s <= 0.1:
             raise ValueError(f"cycle {cycle_s * 1e3:g} ms outside 0.5..100 ms")
         self.send = send
+        self.feedforward = feedforward   # False: targets only, velocity offset 0x60B1 = 0
         if any(not 1 <= n <= 6 for n in nodes):
             raise ValueError(f"drive node-IDs are the legs 1..6, got {list(nodes)}")
         self.nodes = {n: NodeStatus(n) for n in nodes}
@@ -517,7 +518,7 @@ class CompensationMaster:
         if abs(t) > STROKE_LIMIT_UM:
             self.clamped += 1
             t = max(-STROKE_LIMIT_UM, min(STROKE_LIMIT_UM, t))
-        v = int(round(max(-2**31, min(2**31 - 1, vel_um_s))))
+        v = int(round(max(-2**31, min(2**31 - 1, vel_um_s)))) if self.feedforward else 0
         self.send(0x300 + node, struct.pack("<ii", t, v))
 
     def stats(self) -> dict:
