@@ -87,8 +87,14 @@ void co_process(co_t *co, uint32_t dt_us)
     while (q->head != q->tail && budget--) {
         sd_can_frame_t f = q->f[q->tail % CO_RXQ_LEN];
         q->tail = (uint16_t)(q->tail + 1u);
+        /* mapping writes come by SDO; any other frame sees the new mapping */
+        if (co->pdo_dirty && (f.id & 0x7FFu) != 0x600u + co->node_id) {
+            co->pdo_dirty = 0;
+            co_pdo_configure_all(co);
+        }
         dispatch(co, &f);
     }
+    if (co->pdo_dirty) { co->pdo_dirty = 0; co_pdo_configure_all(co); }
     co_sdo_process(co, dt_us);
     co_hb_process(co, dt_us);
     co_sync_process(co, dt_us);
@@ -167,7 +173,7 @@ void co_comm_written(co_t *co, const co_od_entry_t *e)
         co->sync_since_us = 0;
         co->sync_lost = 0;
     } else if (e->index >= 0x1400u && e->index <= 0x1BFFu) {
-        co_pdo_configure_all(co);
+        co->pdo_dirty = 1;               /* re-resolved once per co_process, before any non-SDO frame */
     } else if (co->app.written) {
         co->app.written(co->app.ctx, e);
     }

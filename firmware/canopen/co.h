@@ -126,6 +126,7 @@ typedef struct co {
     uint32_t    hb_cons_us;
     uint8_t     hb_cons_active;
     uint8_t     hb_lost;         /* the master's heartbeat timed out (EMCY 0x8130 raised) */
+    uint8_t     pdo_dirty;       /* a 0x14xx-0x1Bxx entry was written: PDOs to re-resolve */
     /* SYNC */
     uint32_t    sync_since_us;   /* time since the last SYNC */
     uint32_t    sync_period_us;  /* measured */
