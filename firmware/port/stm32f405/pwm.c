@@ -92,6 +92,13 @@ void tgt_pwm_write(const uint16_t duty_q15[3], bool enable)
         if (!g_enabled) {
             REG32(TIM1_BASE + TIM_BDTR) |= TIM_BDTR_MOE;
             g_enabled = true;
+            /* The break IRQ (priority 0) may have fired between the check and
+             * the read-modify-write above: if so, the outputs go off again now
+             * rather than at the next period. */
+            if (g_break_latched) {
+                REG32(TIM1_BASE + TIM_BDTR) &= ~TIM_BDTR_MOE;
+                g_enabled = false;
+            }
         }
     } else {
         REG32(TIM1_BASE + TIM_BDTR) &= ~TIM_BDTR_MOE;
