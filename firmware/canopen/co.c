@@ -80,6 +80,15 @@ static void dispatch(co_t *co, const sd_can_frame_t *f)
     }
 }
 
+/* Re-resolve the PDOs once after any number of 0x14xx-0x1Bxx writes. */
+static void pdo_refresh(co_t *co)
+{
+    if (co->pdo_dirty) {
+        co->pdo_dirty = 0;
+        co_pdo_configure_all(co);
+    }
+}
+
 void co_process(co_t *co, uint32_t dt_us)
 {
     co_rxring_t *q = &co->rxq;
@@ -88,13 +97,10 @@ void co_process(co_t *co, uint32_t dt_us)
         sd_can_frame_t f = q->f[q->tail % CO_RXQ_LEN];
         q->tail = (uint16_t)(q->tail + 1u);
         /* mapping writes come by SDO; any other frame sees the new mapping */
-        if (co->pdo_dirty && (f.id & 0x7FFu) != 0x600u + co->node_id) {
-            co->pdo_dirty = 0;
-            co_pdo_configure_all(co);
-        }
+        if ((f.id & 0x7FFu) != 0x600u + co->node_id) pdo_refresh(co);
         dispatch(co, &f);
     }
-    if (co->pdo_dirty) { co->pdo_dirty = 0; co_pdo_configure_all(co); }
+    pdo_refresh(co);
     co_sdo_process(co, dt_us);
     co_hb_process(co, dt_us);
     co_sync_process(co, dt_us);
