@@ -27,44 +27,24 @@ def _nodes(spec):
     return tuple(sorted(set(out)))
 
 
-def _bitrate(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 10_000 <= v <= 1_000_000:
-        raise argparse.ArgumentTypeError(f"classic CAN bit rate 10000..1000000, got {v}")
-    return v
+def _number(kind, ok, what):
+    """argparse type: a number of `kind` for which ok(v) holds, else 'what, got ...'."""
+    def conv(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"not {'an integer' if kind is int else 'a number'}: {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{what}, got {text!r}")
+        return v
+    return conv
 
 
-def _cycle(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 1.0 <= v <= 100.0:
-        raise argparse.ArgumentTypeError(f"SYNC cycle 1..100 ms, got {v}")
-    return v
-
-
-def _prob(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 0.0 <= v < 1.0:
-        raise argparse.ArgumentTypeError(f"probability 0..1, got {text!r}")
-    return v
-
-
-def _duration(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
-    return v
+_bitrate = _number(int, lambda v: 10_000 <= v <= 1_000_000, "classic CAN bit rate 10000..1000000")
+_cycle = _number(float, lambda v: 1.0 <= v <= 100.0, "SYNC cycle 1..100 ms")
+_prob = _number(float, lambda v: 0.0 <= v < 1.0, "probability 0..1")
+_duration = _number(float, lambda v: v > 0, "must be positive")
 
 
 def cmd_serve(args):
