@@ -35,6 +35,8 @@ def test_generation_matches_committed_files(tmp_path):
     ("0x1000 VAR x \"X\"\n  1 - u8 ro - 0 - - ram \"a\"\n", "a VAR has exactly sub-index 0"),
     ("0x1000 VAR x \"X\"\n  0 - u8 xx - 0 - - ram \"a\"\n", "unknown access xx"),
     ("0x1000 VAR x \"X\"\n  0 - u8 ro - zz - - ram \"a\"\n", "bad default 'zz'"),
+    ("0x1008 VAR x \"X\"\n  0 - vs8 const - \"longer than eight\" - - ram \"a\"\n",
+     "longer than vs8 (8 bytes)"),
 ])
 def test_broken_table_is_refused_with_the_line(tmp_path, bad, msg):
     src = tmp_path / "bad.od"

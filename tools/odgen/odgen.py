@@ -108,6 +108,9 @@ def parse(path):
                       None if dflt == "-" else dflt,
                       None if lo == "-" else parse_int(lo, "min", n),
                       None if hi == "-" else parse_int(hi, "max", n), store, desc, n)
+            if e.is_str and e.default is not None and len(e.default.encode("utf-8")) > e.size:
+                raise OdError(f"line {n}: default {e.default!r} is {len(e.default.encode('utf-8'))} bytes, "
+                              f"longer than {typ} ({e.size} bytes)")
             if (typ == "dom") != (store == "dom"):
                 raise OdError(f"line {n}: domains and only domains use store dom")
             o.entries.append(e)

@@ -68,7 +68,7 @@ static const co_od_entry_t co_od_table[CO_OD_ENTRY_COUNT] = {
     {0x1005u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_HOOK, 4u, offsetof(co_od_ram_t, cobid_sync), 0x00000080u, 0x00000000u, 0xFFFFFFFFu, 0},
     {0x1006u, 0u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_HOOK | CO_F_RANGE, 4u, offsetof(co_od_ram_t, comm_cycle_us), 0x00000000u, 0x00000000u, 0x000F4240u, 0},
     {0x1008u, 0u, CO_T_VSTR, CO_A_R, CO_S_RAM, 0, 32u, offsetof(co_od_ram_t, device_name), 0, 0, 0, "StillDeck leg drive"},
-    {0x1009u, 0u, CO_T_VSTR, CO_A_R, CO_S_RAM, 0, 32u, offsetof(co_od_ram_t, hw_version), 0, 0, 0, "STM32F405 PMSM cylinder drive rev A"},
+    {0x1009u, 0u, CO_T_VSTR, CO_A_R, CO_S_RAM, 0, 32u, offsetof(co_od_ram_t, hw_version), 0, 0, 0, "STM32F405 PMSM leg drive rev A"},
     {0x100Au, 0u, CO_T_VSTR, CO_A_R, CO_S_RAM, 0, 32u, offsetof(co_od_ram_t, sw_version), 0, 0, 0, "StillDeck firmware 0.1.0"},
     {0x1010u, 0u, CO_T_U8, CO_A_R, CO_S_RAM, 0, 1u, offsetof(co_od_ram_t, store_params_count), 0x00000001u, 0x00000000u, 0x000000FFu, 0},
     {0x1010u, 1u, CO_T_U32, CO_A_RW, CO_S_RAM, CO_F_HOOK, 4u, offsetof(co_od_ram_t, store_params_save_all), 0x00000001u, 0x00000000u, 0xFFFFFFFFu, 0},
