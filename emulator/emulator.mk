@@ -30,6 +30,20 @@ emu-kernel: $(EMU_HIL_LIB)
 bench-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
 	@$(PY) -m stilldeck_emu.bench --duration $(EMU_BENCH_DURATION)
 
+# Issue 15's speed figures (stilldeck_emu/bench_direct.py): the direct run's
+# real-time factor with and without start-up (600 s and 20 s irregular BP-PID,
+# ideal plant), the kernel with 1, 2 and 6 legs (bench_legs.py), and callgrind's
+# instructions per simulated second of the steady loop. ~5-10 min here.
+EMU_CGMARK_LIB := $(BUILD)/host/libstilldeck_cgmark.so
+BENCH_DIRECT_ARGS ?=
+$(EMU_CGMARK_LIB): tools/bench/cgmark.c | $(STAMP_APT)
+	@mkdir -p $(dir $@)
+	$(HOST_CC) $(CSTD) $(WARN) -O2 -fPIC -shared $< -o $@
+
+.PHONY: bench-direct
+bench-direct: $(STAMP_VENV) $(EMU_HIL_LIB) $(EMU_CGMARK_LIB)
+	@$(PY) -m stilldeck_emu.bench_direct $(BENCH_DIRECT_ARGS)
+
 demo-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
 	$(VENV)/bin/stilldeck-emu compare --duration $(EMU_DEMO_DURATION) --setpoints all
 
@@ -49,7 +63,7 @@ commission-figures: $(STAMP_VENV) $(EMU_HIL_LIB)
 ifneq ($(wildcard firmware/port/host/host.mk),)
 BUILD_TARGETS  += $(EMU_HIL_LIB)
 PY_TEST_DEPS   += $(EMU_HIL_LIB)
-BENCH_TARGETS  += bench-emu
+BENCH_TARGETS  += bench-emu bench-direct
 DEMO_TARGETS   += demo-emu
 endif
 

@@ -249,6 +249,101 @@ static uint16_t vbus_adc(double vbus_v, double fullscale_v)
     return (uint16_t)(c > 4095.0 ? 4095.0 : (c < 0 ? 0 : c));
 }
 
+/* The constants of one hil_run call that every leg tick uses. */
+typedef struct {
+    double dt, k, vscale, decay, gain, inv_sqrt3;
+    uint32_t cpr;
+    uint16_t adc_vbus;
+    int brakes, coil_from_pwm, bus_dyn;
+} leg_consts_t;
+
+/* One current-loop tick of leg i: sensing, the drive's tick (or the open-loop
+ * duties / the held duties of a stalled drive), brake coil, inverter and the
+ * dq motor; the rotor angle advanced by omega dt (refined at the platform
+ * step). Returns the leg's electrical power (W) when the bus is dynamic, else 0. */
+static inline double leg_tick(const hil_params_t *p, hil_state_t *s, const leg_consts_t *c, int i, void *drive,
+                              const uint16_t *duty_in, const uint8_t *enable_in)
+{
+    double power = 0.0;
+    double th = s->theta_rad[i];
+    double the = p->pole_pairs * th + p->elec_phase_rad[i];
+    double ce = cos(the), se = sin(the);
+    double ialpha = s->id_a[i] * ce - s->iq_a[i] * se;
+    double ibeta = s->id_a[i] * se + s->iq_a[i] * ce;
+    double ia = ialpha, ib = -0.5 * ialpha + HIL_SQRT3_2 * ibeta;
+    double na = 0.0, nb = 0.0;
+    if (p->adc_noise_counts > 0.0) {
+        na = p->adc_noise_counts * gauss(&s->rng);
+        nb = p->adc_noise_counts * gauss(&s->rng);
+    }
+    sd_tick_in_t in;
+    sd_tick_out_t out;
+    const uint8_t off = s->unpowered[i];
+    in.adc_ia = adc_count(ia, p->i_fullscale_a, p->adc_gain_err[2 * i], p->adc_offset_counts[2 * i], na);
+    in.adc_ib = adc_count(ib, p->i_fullscale_a, p->adc_gain_err[2 * i + 1],
+                              p->adc_offset_counts[2 * i + 1], nb);
+    in.adc_vbus = c->adc_vbus;
+    if (!off) sense(p, s, i, th, c->cpr, c->k);
+    s->adc_last[2 * i] = in.adc_ia;
+    s->adc_last[2 * i + 1] = in.adc_ib;
+    in.enc_count = s->enc_count[i];
+    in.enc_index_count = s->enc_index_count[i];
+    in.enc_index_seq = s->enc_index_seq[i];
+    in.din = s->din[i];
+    out.brake_release = 0;    /* a drive that does not drive its brake output leaves it off */
+    if (duty_in != NULL) {
+        memcpy(out.duty_q15, &duty_in[3 * i], sizeof out.duty_q15);
+        uint8_t en = enable_in ? enable_in[i] : 1;
+        out.pwm_enable = en & 1;
+        out.brake_release = (en >> 1) & 1;
+    } else if (off || drive == NULL) {
+        out.duty_q15[0] = out.duty_q15[1] = out.duty_q15[2] = 0;
+        out.pwm_enable = 0;
+    } else if (s->stalled[i]) {   /* interrupt stalled: the timer keeps the last duties */
+        memcpy(out.duty_q15, &s->duty_held[3 * i], sizeof out.duty_q15);
+        out.pwm_enable = s->pwm_held[i];
+    } else {
+        sd_drive_tick((sd_drive_t *)drive, &in, &out);
+    }
+    memcpy(&s->duty_held[3 * i], out.duty_q15, sizeof out.duty_q15);
+    s->pwm_held[i] = out.pwm_enable;
+    /* the coil needs a ticking drive (contracts section 1: closed when not
+     * powered or not ticked, as a charge-pump brake output would) */
+    if (c->brakes)
+        brake_tick(p, s, i, (off || s->stalled[i]) ? 0 : (c->coil_from_pwm ? out.pwm_enable : out.brake_release),
+                   c->dt);
+    const uint8_t bridge = out.pwm_enable && !s->gate_fault[i] && !off;
+    s->pwm_on[i] = bridge;
+    if (bridge) {
+        /* hil_inverter_dq and hil_motor_electrical inlined, reusing
+         * the angle's sine and cosine and the precomputed decay */
+        double va = out.duty_q15[0] * c->vscale, vb = out.duty_q15[1] * c->vscale;
+        double vc = out.duty_q15[2] * c->vscale;
+        double cm = (va + vb + vc) * (1.0 / 3.0);
+        va -= cm; vb -= cm; vc -= cm;
+        double valpha = (2.0 * va - vb - vc) * (1.0 / 3.0);
+        double vbeta = (vb - vc) * c->inv_sqrt3;
+        double vd = valpha * ce + vbeta * se;
+        double vq = -valpha * se + vbeta * ce;
+        double we = p->pole_pairs * s->omega_rad_s[i];
+        double ud = vd + we * p->l_h * s->iq_a[i];
+        double uq = vq - we * p->l_h * s->id_a[i] - we * p->psi_wb;
+        s->id_a[i] = s->id_a[i] * c->decay + ud * c->gain;
+        s->iq_a[i] = s->iq_a[i] * c->decay + uq * c->gain;
+        if (c->bus_dyn) power = 1.5 * (vd * s->id_a[i] + vq * s->iq_a[i]);
+    } else {
+        /* all switches off: the phases float; modelled as the current
+         * decaying to zero within the period (no regeneration, the
+         * back-EMF stays below the bus voltage in this model's range) */
+        s->id_a[i] = 0.0;
+        s->iq_a[i] = 0.0;
+    }
+    s->te_nm[i] = 1.5 * p->pole_pairs * p->psi_wb * s->iq_a[i];
+    s->te_acc[i] += s->te_nm[i];
+    s->theta_rad[i] += s->omega_rad_s[i] * c->dt;   /* refined at the platform step */
+    return power;
+}
+
 int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
                 uint32_t nticks, const double *deck, uint32_t deck_n, double deck_dt_s,
                 double deck_t0_s, hil_log_row_t *log, uint32_t log_div,
@@ -274,86 +369,11 @@ int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
     const double cos_limit = cos(p->joint_limit_rad);
     s->error = HIL_ERR_NONE;
     for (uint32_t n = 0; n < nticks; n++) {
-        const double vscale = vbus / 32768.0;
+        const leg_consts_t lc = {dt, k, vbus / 32768.0, decay, gain, inv_sqrt3, cpr, adc_vbus, brakes,
+                                 coil_from_pwm, bus_dyn};
         double power = 0.0;
-        for (int i = 0; i < 6; i++) {
-            double th = s->theta_rad[i];
-            double the = p->pole_pairs * th + p->elec_phase_rad[i];
-            double ce = cos(the), se = sin(the);
-            double ialpha = s->id_a[i] * ce - s->iq_a[i] * se;
-            double ibeta = s->id_a[i] * se + s->iq_a[i] * ce;
-            double ia = ialpha, ib = -0.5 * ialpha + HIL_SQRT3_2 * ibeta;
-            double na = 0.0, nb = 0.0;
-            if (p->adc_noise_counts > 0.0) {
-                na = p->adc_noise_counts * gauss(&s->rng);
-                nb = p->adc_noise_counts * gauss(&s->rng);
-            }
-            sd_tick_in_t in;
-            sd_tick_out_t out;
-            const uint8_t off = s->unpowered[i];
-            in.adc_ia = adc_count(ia, p->i_fullscale_a, p->adc_gain_err[2 * i], p->adc_offset_counts[2 * i], na);
-            in.adc_ib = adc_count(ib, p->i_fullscale_a, p->adc_gain_err[2 * i + 1],
-                                      p->adc_offset_counts[2 * i + 1], nb);
-            in.adc_vbus = adc_vbus;
-            if (!off) sense(p, s, i, th, cpr, k);
-            s->adc_last[2 * i] = in.adc_ia;
-            s->adc_last[2 * i + 1] = in.adc_ib;
-            in.enc_count = s->enc_count[i];
-            in.enc_index_count = s->enc_index_count[i];
-            in.enc_index_seq = s->enc_index_seq[i];
-            in.din = s->din[i];
-            out.brake_release = 0;    /* a drive that does not drive its brake output leaves it off */
-            if (duty_in != NULL) {
-                memcpy(out.duty_q15, &duty_in[3 * i], sizeof out.duty_q15);
-                uint8_t en = enable_in ? enable_in[i] : 1;
-                out.pwm_enable = en & 1;
-                out.brake_release = (en >> 1) & 1;
-            } else if (off || drives == NULL || drives[i] == NULL) {
-                out.duty_q15[0] = out.duty_q15[1] = out.duty_q15[2] = 0;
-                out.pwm_enable = 0;
-            } else if (s->stalled[i]) {   /* interrupt stalled: the timer keeps the last duties */
-                memcpy(out.duty_q15, &s->duty_held[3 * i], sizeof out.duty_q15);
-                out.pwm_enable = s->pwm_held[i];
-            } else {
-                sd_drive_tick((sd_drive_t *)drives[i], &in, &out);
-            }
-            memcpy(&s->duty_held[3 * i], out.duty_q15, sizeof out.duty_q15);
-            s->pwm_held[i] = out.pwm_enable;
-            /* the coil needs a ticking drive (contracts section 1: closed when not
-             * powered or not ticked, as a charge-pump brake output would) */
-            if (brakes)
-                brake_tick(p, s, i, (off || s->stalled[i]) ? 0 : (coil_from_pwm ? out.pwm_enable : out.brake_release),
-                           dt);
-            const uint8_t bridge = out.pwm_enable && !s->gate_fault[i] && !off;
-            s->pwm_on[i] = bridge;
-            if (bridge) {
-                /* hil_inverter_dq and hil_motor_electrical inlined, reusing
-                 * the angle's sine and cosine and the precomputed decay */
-                double va = out.duty_q15[0] * vscale, vb = out.duty_q15[1] * vscale;
-                double vc = out.duty_q15[2] * vscale;
-                double cm = (va + vb + vc) * (1.0 / 3.0);
-                va -= cm; vb -= cm; vc -= cm;
-                double valpha = (2.0 * va - vb - vc) * (1.0 / 3.0);
-                double vbeta = (vb - vc) * inv_sqrt3;
-                double vd = valpha * ce + vbeta * se;
-                double vq = -valpha * se + vbeta * ce;
-                double we = p->pole_pairs * s->omega_rad_s[i];
-                double ud = vd + we * p->l_h * s->iq_a[i];
-                double uq = vq - we * p->l_h * s->id_a[i] - we * p->psi_wb;
-                s->id_a[i] = s->id_a[i] * decay + ud * gain;
-                s->iq_a[i] = s->iq_a[i] * decay + uq * gain;
-                if (bus_dyn) power += 1.5 * (vd * s->id_a[i] + vq * s->iq_a[i]);
-            } else {
-                /* all switches off: the phases float; modelled as the current
-                 * decaying to zero within the period (no regeneration, the
-                 * back-EMF stays below the bus voltage in this model's range) */
-                s->id_a[i] = 0.0;
-                s->iq_a[i] = 0.0;
-            }
-            s->te_nm[i] = 1.5 * p->pole_pairs * p->psi_wb * s->iq_a[i];
-            s->te_acc[i] += s->te_nm[i];
-            s->theta_rad[i] += s->omega_rad_s[i] * dt;   /* refined at the platform step */
-        }
+        for (int i = 0; i < 6; i++)
+            power += leg_tick(p, s, &lc, i, drives != NULL ? drives[i] : NULL, duty_in, enable_in);
         if (bus_dyn) {
             s->bus_power_w = power;
             s->vbus_v = hil_bus_step(p, s->vbus_v, s->supply_v, power, dt);
@@ -391,4 +411,62 @@ int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
         }
     }
     return rows;
+}
+
+/* The benchmark's N-leg run (make bench, stilldeck_emu/bench_legs.py): legs
+ * 0..nlegs-1 ticked as in hil_run (sensing, drive, inverter, motor), each
+ * cylinder on its own with no platform: its shaft carries the motor's inertia
+ * plus its share of the platform, m_leg_kg reflected through the screw
+ * (J + m k^2), against that share's weight along the leg, the shaft's friction
+ * and the end stops; a closed brake holds the shaft up to its torque. The
+ * per-leg cost of the 20 kHz path without the six-leg platform dynamics.
+ * Returns 0, or -1 on bad arguments. */
+int32_t hil_run_legs(const hil_params_t *p, hil_state_t *s, void *const drives[6], uint32_t nlegs,
+                     uint32_t nticks, double m_leg_kg)
+{
+    if (p == NULL || s == NULL || p->plat_div == 0 || nticks % p->plat_div != 0 || nlegs > 6
+        || !(m_leg_kg >= 0.0))
+        return -1;
+    const double dt = p->dt_s, k = hil_screw_k(p);
+    const double decay = exp(-p->r_ohm * dt / p->l_h);
+    const int bus_dyn = (p->plant_flags & HIL_PLANT_BUS_DYNAMIC) != 0;
+    double vbus = bus_dyn ? s->vbus_v : (s->supply_v > 0.0 ? s->supply_v : p->vbus_v);
+    leg_consts_t lc = {dt, k, vbus / 32768.0, decay, (1.0 - decay) / p->r_ohm, 1.0 / sqrt(3.0), plant_cpr(p),
+                       vbus_adc(vbus, p->vbus_fullscale_v), (p->plant_flags & HIL_PLANT_BRAKES) != 0,
+                       (p->plant_flags & HIL_PLANT_BRAKE_FROM_PWM) != 0, bus_dyn};
+    const double j_eff = p->j_kgm2 + m_leg_kg * k * k;
+    const double load_nm = k * m_leg_kg * p->gravity_mps2;
+    const double dt_plat = dt * p->plat_div;
+    for (uint32_t n = 0; n < nticks; n++) {
+        double power = 0.0;
+        for (uint32_t i = 0; i < nlegs; i++)
+            power += leg_tick(p, s, &lc, (int)i, drives != NULL ? drives[i] : NULL, NULL, NULL);
+        if (bus_dyn) {
+            s->bus_power_w = power;
+            s->vbus_v = hil_bus_step(p, s->vbus_v, s->supply_v, power, dt);
+            lc.vscale = s->vbus_v / 32768.0;
+            lc.adc_vbus = vbus_adc(s->vbus_v, p->vbus_fullscale_v);
+        }
+        s->acc_n++;
+        s->ticks++;
+        s->t_s = s->t0_s + (double)s->ticks * dt;
+        if (s->acc_n == p->plat_div) {
+            for (uint32_t i = 0; i < nlegs; i++) {
+                double w = s->omega_rad_s[i];
+                double fr = (p->b_nms + p->viscous_extra_nms) * w;
+                if (p->coulomb_nm > 0.0) fr += p->coulomb_nm * tanh(w / p->coulomb_vel_rad_s);
+                double tau = s->te_acc[i] / (double)s->acc_n - fr - load_nm
+                             - k * end_stop_n(p, s->leg_m[i], s->leg_v_mps[i]);
+                s->te_acc[i] = 0.0;
+                if (lc.brakes && s->brake_closed[i] && fabs(tau) <= p->brake_hold_nm[i])
+                    s->omega_rad_s[i] = 0.0;
+                else
+                    s->omega_rad_s[i] = w + tau / j_eff * dt_plat;
+                s->leg_m[i] = p->leg_neutral_m + k * s->theta_rad[i];
+                s->leg_v_mps[i] = k * s->omega_rad_s[i];
+            }
+            s->acc_n = 0;
+        }
+    }
+    return 0;
 }

@@ -198,6 +198,12 @@ int32_t hil_run(const hil_params_t *p, hil_state_t *s, void *const drives[6],
                 double deck_t0_s, hil_log_row_t *log, uint32_t log_div,
                 const uint16_t *duty_in, const uint8_t *enable_in);
 
+/* The benchmark's N-leg run: legs 0..nlegs-1 ticked as in hil_run, each
+ * cylinder alone (no platform) carrying m_leg_kg reflected through its screw
+ * against that mass's weight; no deck, no log. Returns 0 or -1 (bad arguments). */
+int32_t hil_run_legs(const hil_params_t *p, hil_state_t *s, void *const drives[6], uint32_t nlegs,
+                     uint32_t nticks, double m_leg_kg);
+
 /* One platform step on its own (for the tests against the Python reference):
  * tau = net shaft torques; base at the start and at the end of the step. The
  * brakes act as s->brake_closed says (HIL_PLANT_BRAKES); s->brake_nm gets their
