@@ -187,12 +187,16 @@ class DirectSetpoints:
             legs_um, rates_um = self.envelope.step(t + self.lookahead_s, w * q, q_dot, self.period)
         _, lib = sim.fw
         targets = sim.leg_targets_um
+        # plain floats: round() of a Python float is the same half-to-even rounding as
+        # of a numpy float, at a fraction of the cost (12 per cycle)
+        legs_l = np.asarray(legs_um, float).tolist()
+        rates_l = np.asarray(rates_um, float).tolist()
+        set_position, interp_us, ffon = lib.sd_drive_set_position_um, self.interp_us, self.feedforward
         for i, d in enumerate(sim.drives):
-            target = int(round(legs_um[i]))
+            target = int(round(legs_l[i]))
             targets[i] = target
-            ff = int(round(rates_um[i])) if self.feedforward else 0
-            rc = lib.sd_drive_set_position_um(d, target, ff, self.interp_us)
-            if rc != 0:
+            ff = int(round(rates_l[i])) if ffon else 0
+            if set_position(d, target, ff, interp_us) != 0:
                 self.range_errors += 1
 
 

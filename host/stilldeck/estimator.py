@@ -115,6 +115,7 @@ class OnlineDeckEstimator:
         self._flat_w = (2 * k + d) * (n + 1)
         self._r_floor = np.asarray(self.MEAS_FLOOR, float) ** 2
         self._bias_q = (np.asarray(self.BIAS_WALK, float) ** 2)[self._dof_b]
+        self._rho_cache = {}
         self.reset()
 
     # -- state ------------------------------------------------------------------
@@ -265,7 +266,11 @@ class OnlineDeckEstimator:
     def _propagate(self, dt):
         x, f = self._x, self._f
         c, s, w = x[:, self._sc], x[:, self._ss], x[:, self._sw]
-        rho = np.exp(-self._beta_b * dt)[:, None]
+        rho = self._rho_cache.get(dt)           # the same dt every step of a steady stream
+        if rho is None:
+            rho = np.exp(-self._beta_b * dt)[:, None]
+            if len(self._rho_cache) < 64:
+                self._rho_cache[dt] = rho
         rco, rsi = rho * np.cos(w * dt), rho * np.sin(w * dt)
         c2 = rco * c - rsi * s
         s2 = rsi * c + rco * s
@@ -290,7 +295,8 @@ class OnlineDeckEstimator:
         # for 4 samples at 200 Hz of a 2.1 s sine: 8 um of 60 mm, more than the noise
         # of a clean record). H = [g, 0, 0, 1].
         off = (np.arange(n_mean) - 0.5 * (n_mean - 1)) * dts
-        g = np.cos(x[:, self._sw][:, :, None] * off).mean(axis=2)          # (B, k)
+        # (sum / n: what .mean does, without its Python-level wrapper)
+        g = np.cos(x[:, self._sw][:, :, None] * off).sum(axis=2) / n_mean  # (B, k)
         ph = (p[:, :, :k] * g[:, None, :]).sum(axis=2) + p[:, :, -1]       # P H^T, (B, n)
         r = (np.maximum(np.asarray(self._r), self._r_floor) / n_mean)[self._dof_b]   # the mean of n samples
         gain = ph / ((ph[:, :k] * g).sum(axis=1) + ph[:, -1] + r)[:, None]
@@ -298,7 +304,8 @@ class OnlineDeckEstimator:
         p -= gain[:, :, None] * ph[:, None, :]
         self._p = 0.5 * (p + p.transpose(0, 2, 1))
         lo, hi = self.OMEGA_BAND
-        np.clip(x[:, self._sw], lo, hi, out=x[:, self._sw])
+        w = x[:, self._sw]                   # clip (minimum of maximum: np.clip without its wrapper)
+        x[:, self._sw] = np.minimum(np.maximum(w, lo), hi)
 
     def _score_models(self, t, yb, dt):
         """Compare the predictions that fell due with this sample; every SCORE_EVERY-th

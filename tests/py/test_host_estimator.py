@@ -109,3 +109,41 @@ def test_host_does_not_import_the_emulator():
     names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
     names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
     assert not any(x.startswith("stilldeck_emu") for x in names)
+
+
+class _ReferenceEstimator(OnlineDeckEstimator):
+    """The filter step as first written (np.mean, np.clip, exp every step): the
+    estimator's speed rewrites (issue 15) must give the same numbers bit for bit."""
+
+    def _propagate(self, dt):
+        self._rho_cache.clear()
+        super()._propagate(dt)
+
+    def _correct(self, yb, n_mean, dts):
+        x, p, k = self._x, self._p, self.k
+        off = (np.arange(n_mean) - 0.5 * (n_mean - 1)) * dts
+        g = np.cos(x[:, self._sw][:, :, None] * off).mean(axis=2)
+        ph = (p[:, :, :k] * g[:, None, :]).sum(axis=2) + p[:, :, -1]
+        r = (np.maximum(np.asarray(self._r), self._r_floor) / n_mean)[self._dof_b]
+        gain = ph / ((ph[:, :k] * g).sum(axis=1) + ph[:, -1] + r)[:, None]
+        x += gain * (yb - (x[:, :k] * g).sum(axis=1) - x[:, -1])[:, None]
+        p -= gain[:, :, None] * ph[:, None, :]
+        self._p = 0.5 * (p + p.transpose(0, 2, 1))
+        lo, hi = self.OMEGA_BAND
+        np.clip(x[:, self._sw], lo, hi, out=x[:, self._sw])
+
+
+@pytest.mark.timeout(300)
+def test_speed_rewrites_are_bit_identical_to_the_reference():
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 40.0, 1.0 / RATE_HZ)
+    y = np.array([_sines(t, HEAVE), _sines(t, ROLL), _sines(t, PITCH)])
+    y += rng.standard_normal(y.shape) * np.array(NOISE)[:, None]
+    fast, ref = OnlineDeckEstimator(latency_s=0.01), _ReferenceEstimator(latency_s=0.01)
+    for i in range(t.size):
+        fast.update(t[i], y[0, i], y[1, i], y[2, i])
+        ref.update(t[i], y[0, i], y[1, i], y[2, i])
+        if i % 97 == 0:
+            assert fast.predict(0.05) == ref.predict(0.05)
+    assert np.array_equal(fast._x, ref._x) and np.array_equal(fast._p, ref._p)
+    assert fast.steps == ref.steps > 0
