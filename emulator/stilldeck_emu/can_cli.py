@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import re
 
-from .gateway import INTERFACES
+from .canbus import INTERFACES
 
 
 class SignedParser(argparse.ArgumentParser):

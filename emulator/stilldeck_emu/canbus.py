@@ -52,6 +52,10 @@ from typing import Callable, Iterable
 # one scheduling policy for serve and the host tool's master (it lives in the product)
 from stilldeck.rt import realtime_priority  # noqa: F401
 
+# the python-can interfaces the gateway (gateway.py) opens; here, without python-can,
+# so that the command line can offer them without importing it (start-up time)
+INTERFACES = ("virtual", "udp_multicast", "socketcan")
+
 DEFAULT_BITRATE = 1_000_000
 
 # Fixed (unstuffed) field lengths, bits.

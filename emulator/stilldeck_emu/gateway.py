@@ -37,9 +37,8 @@ try:
 except ImportError:                      # python-can's udp_multicast needs it too
     msgpack = None
 
-from .canbus import CanBus, CanFrame
+from .canbus import INTERFACES, CanBus, CanFrame
 
-INTERFACES = ("virtual", "udp_multicast", "socketcan")
 DEFAULT_CHANNELS = {"virtual": "stilldeck", "udp_multicast": "239.74.163.2", "socketcan": "vcan0"}
 _tags = itertools.count()
 
