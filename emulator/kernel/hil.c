@@ -261,8 +261,10 @@ typedef struct {
  * duties / the held duties of a stalled drive), brake coil, inverter and the
  * dq motor; the rotor angle advanced by omega dt (refined at the platform
  * step). Returns the leg's electrical power (W) when the bus is dynamic, else 0. */
-static inline double leg_tick(const hil_params_t *p, hil_state_t *s, const leg_consts_t *c, int i, void *drive,
-                              const uint16_t *duty_in, const uint8_t *enable_in)
+/* (always inlined: as a call it cost hil_run 3 % more instructions, callgrind) */
+static inline __attribute__((always_inline)) double leg_tick(const hil_params_t *p, hil_state_t *s,
+                                                             const leg_consts_t *c, int i, void *drive,
+                                                             const uint16_t *duty_in, const uint8_t *enable_in)
 {
     double power = 0.0;
     double th = s->theta_rad[i];
