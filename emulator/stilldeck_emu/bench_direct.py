@@ -64,7 +64,7 @@ def direct_run(duration, plant="ideal", scenario="irregular", controller="bppid"
     return {
         "scenario": scenario, "controller": controller, "plant": d.get("regime", plant), "duration_s": sim_s,
         "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "run_loop_wall_s": d["wall_s"],
-        "startup_wall_s": round(wall - d["wall_s"], 3),
+        "outside_loop_wall_s": round(wall - d["wall_s"], 3),    # start-up + the metrics at the end
         "rtf_incl_startup": round(sim_s / wall, 2),
         "rtf_excl_startup": round(sim_s / d["wall_s"], 2),
         "cpu_rtf_incl_startup": round(sim_s / cpu, 2) if cpu > 0 else None,
@@ -201,17 +201,19 @@ def main(argv=None):
         r = direct_run(d, args.plant, args.scenario, args.controller)
         out["runs"].append(r)
         goal = r["goal_incl_startup"]
-        say("direct %s/%s %g s (plant %s): x%.1f real time incl. start-up (%.1f s start-up), x%.1f excl.; "
+        say("direct %s/%s %g s (plant %s): x%.1f real time incl. start-up (%.1f s outside the run loop), x%.1f excl.; "
             "CPU x%.1f incl.%s" % (args.scenario, args.controller, d, r["plant"], r["rtf_incl_startup"],
-                                    r["startup_wall_s"], r["rtf_excl_startup"], r["cpu_rtf_incl_startup"],
+                                    r["outside_loop_wall_s"], r["rtf_excl_startup"], r["cpu_rtf_incl_startup"],
                                     "; goal x%g: %s" % (goal, "met" if r["rtf_incl_startup"] >= goal else "NOT met")
                                     if goal else ""))
     if legs:
         from .bench_legs import legs_bench
         out["legs"] = legs_bench(legs, args.legs_duration, args.plant, args.scenario, args.controller)
         for row in out["legs"]:
-            say("legs %d: kernel x%.1f real time (%.2f s wall for %g s), whole loop x%.1f" % (
-                row["legs"], row["kernel_rtf"], row["kernel_wall_s"], row["duration_s"], row["loop_rtf"]))
+            say("legs %d: kernel x%.1f real time (%.2f s wall for %g s), whole loop x%.1f; CPU time: kernel x%.1f "
+                "(%.2f us per leg tick), whole loop x%.1f" % (
+                    row["legs"], row["kernel_rtf"], row["kernel_wall_s"], row["duration_s"], row["loop_rtf"],
+                    row["kernel_cpu_rtf"], row["kernel_cpu_us_per_leg_tick"], row["loop_cpu_rtf"]))
     if not args.no_callgrind:
         say("callgrind: %g s of simulated time after %g s (takes a few minutes) ..." % (args.cg_window, args.cg_skip))
         cg = callgrind_figures(args.scenario, args.controller, args.plant, args.cg_skip, args.cg_window)

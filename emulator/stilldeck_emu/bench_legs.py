@@ -34,26 +34,29 @@ def legs_run(nlegs, duration_s, plant="ideal", scenario="irregular", controller=
     sim.start_kernel(0.0)
     sp = sim.setpoint_source
     sp.start(sim)
-    wall0 = time.perf_counter()
-    kernel_s = 0.0
+    # wall and thread CPU time: on a shared machine the CPU figure is the steadier one
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
+    kernel_s = kernel_cpu = 0.0
     for k in range(nchunks):
         t0 = k * chunk_s
         sp.step(sim, t0)
         sim._ensure_deck(t0 + chunk_s)
-        tk = time.perf_counter()
+        tk, ck = time.perf_counter(), time.thread_time()
         r = hlib.hil_run_legs(sim.params, sim.state, sim.drive_ptrs, nlegs, nchunk, m_leg)
         kernel_s += time.perf_counter() - tk
+        kernel_cpu += time.thread_time() - ck
         if r != 0:
             raise RuntimeError("hil_run_legs returned %d" % r)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
     ffi, lib = sim.fw
     faults = [int(lib.sd_drive_faults(d)) for d in sim.drives[:nlegs]]
     err_mm = [abs(sim.state.leg_m[i] - (stewart.LEG_NEUTRAL_M + sim.leg_targets_um[i] * 1e-6)) * 1e3 for i in range(nlegs)]
     sim_s = nchunks * chunk_s
     return {"legs": nlegs, "duration_s": round(sim_s, 6), "kernel_wall_s": round(kernel_s, 3),
             "loop_wall_s": round(wall, 3), "kernel_rtf": round(sim_s / kernel_s, 1),
-            "loop_rtf": round(sim_s / wall, 1), "kernel_us_per_leg_tick": round(1e6 * kernel_s / (nlegs * nchunks
-                                                                                              * nchunk), 3),
+            "loop_rtf": round(sim_s / wall, 1), "kernel_cpu_rtf": round(sim_s / kernel_cpu, 1),
+            "loop_cpu_rtf": round(sim_s / cpu, 1),
+            "kernel_cpu_us_per_leg_tick": round(1e6 * kernel_cpu / (nlegs * nchunks * nchunk), 3),
             "faults": faults, "final_tracking_error_mm_max": round(float(max(err_mm)), 4)}
 
 

@@ -14,7 +14,7 @@ def test_one_and_two_leg_runs_track_without_faults():
         assert r["legs"] == n and len(r["faults"]) == n
         assert r["faults"] == [0] * n
         assert r["final_tracking_error_mm_max"] < 1.0
-        assert r["kernel_wall_s"] > 0
+        assert r["kernel_wall_s"] > 0 and r["kernel_cpu_rtf"] > 0
 
 
 def test_hil_run_legs_refuses_bad_arguments():
