@@ -62,6 +62,8 @@ void sd_node_refresh(sd_node_t *n)
     /* commissioning (0x2011-0x2015) */
     r->commutation_aligned = n->sig.aligned;
     r->commutation_cm_error = n->sig.cm_error;
+    r->encoder_plaus_emf_res_mv = n->sig.enc_emf_res_mv;
+    r->encoder_plaus_emf_peak_mv = n->sig.enc_emf_peak_mv;
     r->commutation_iq_hold_ma = n->sig.iq_hold_ma;
     r->current_zero_zero_a = n->sig.i_zero_a_q4;
     r->current_zero_zero_b = n->sig.i_zero_b_q4;

@@ -2,7 +2,7 @@
 CORE_DIR  := firmware/core
 CORE_SRCS := $(CORE_DIR)/fixmath.c $(CORE_DIR)/fixmath_tab.c $(CORE_DIR)/pi.c $(CORE_DIR)/foc.c \
              $(CORE_DIR)/speed.c $(CORE_DIR)/pid.c $(CORE_DIR)/bppid.c $(CORE_DIR)/ff.c $(CORE_DIR)/encoder.c \
-             $(CORE_DIR)/traj.c $(CORE_DIR)/protect.c $(CORE_DIR)/drive.c \
+             $(CORE_DIR)/traj.c $(CORE_DIR)/protect.c $(CORE_DIR)/encplaus.c $(CORE_DIR)/drive.c \
              $(CORE_DIR)/drive_stop.c \
              $(CORE_DIR)/calib.c $(CORE_DIR)/align.c $(CORE_DIR)/homing.c $(CORE_DIR)/seq.c $(CORE_DIR)/wdg.c
 CORE_HDRS := $(wildcard $(CORE_DIR)/*.h)

@@ -80,6 +80,13 @@ void sd_drive_default_config(sd_drive_config_t *c)
     c->ff_vel_q16 = 0;                 /* feed-forward off: the paper's loops */
     c->ff_acc_q16 = 0;
     c->ff_filter_us = 5000;            /* one 5 ms CSP cycle: spreads each set-point's slope change */
+    /* encoder plausibility (encplaus.h, docs/reliability.md): the motor of Table 1 */
+    c->motor_r_mohm = 1820;
+    c->motor_l_uh = 8750;
+    c->motor_flux_uwb = 182700;
+    c->enc_emf_window_mv = 30000;      /* 30 V: 10 % of the bus; a frozen counter leaves the whole EMF */
+    c->enc_emf_time_us = 2000;         /* 2 ms: twice the current loop's and the speed loop's transients */
+    c->enc_jump_counts = 64;           /* 123 rad/s in 200 us: 7x the rotor's own full-torque acceleration */
 }
 
 sd_err_t sd_drive_validate(const sd_drive_config_t *c)
@@ -131,6 +138,9 @@ sd_err_t sd_drive_validate(const sd_drive_config_t *c)
     if (c->bp_grad == SD_BP_GRAD_CONSISTENT && c->bp_sign == SD_BP_SIGN_PAPER) return SD_ERR_PARAM;
     if (c->ff_vel_q16 < 0 || c->ff_vel_q16 > 2 * 65536 || c->ff_acc_q16 < 0 || c->ff_filter_us > 1000000u)
         return SD_ERR_PARAM;
+    if (c->motor_r_mohm > 1000000u || c->motor_l_uh > 1000000u || c->motor_flux_uwb > 10000000u) return SD_ERR_PARAM;
+    if (c->enc_emf_window_mv > 1000000u || c->enc_emf_time_us > 1000000u) return SD_ERR_PARAM;
+    if (c->enc_jump_counts > 0 && c->enc_jump_counts * 4u >= c->encoder_cpr) return SD_ERR_PARAM;
     return SD_OK;
 }
 
@@ -166,6 +176,9 @@ static void apply_config(sd_drive_t *d, const sd_drive_config_t *c)
     sd_traj_init(&d->traj, d->pos_dt_us);
     sd_traj_set_stop(&d->traj, c->sync_stop_us, c->stroke_min_um, c->stroke_max_um);
     sd_prot_init(&d->prot);
+    sd_encp_cfg_t ep = { c->motor_r_mohm, c->motor_l_uh, c->motor_flux_uwb, c->pole_pairs, c->enc_emf_window_mv,
+                         c->enc_emf_time_us, c->enc_jump_counts, d->speed_dt_us };
+    sd_encp_config(&d->encp, &ep);
     d->posctrl = c->posctrl;
     sd_seq_config(d);
 }
@@ -290,16 +303,24 @@ void sd_drive_reset_loops(sd_drive_t *d)
     sd_bppid_restart(&d->bp, 0, 0, 0);
     sd_ff_reset(&d->ff);
     sd_prot_init(&d->prot);
+    sd_encp_reset(&d->encp);
     d->speed_ref_mrad_s = 0;
     d->iq_ref_ma = 0;
 }
 
 /* Index plausibility: every index pulse at the count of the first one,
- * modulo a revolution, within index_tol_counts. */
+ * modulo a revolution, within index_tol_counts; and no further from the
+ * previous capture than one turn per index pulse seen in between (a counter
+ * that lost or gained whole turns passes the modulo test). A frozen counter
+ * whose index still pulses captures the same count each time, which a
+ * reversal at the index also does: that is the back-EMF rule's (encplaus.h). */
 static void index_check(sd_drive_t *d, uint32_t *faults)
 {
     if (d->slow_idx_seq == d->idx_seq_seen) return;
+    uint32_t pulses = (uint16_t)(d->slow_idx_seq - d->idx_seq_seen);
     d->idx_seq_seen = d->slow_idx_seq;
+    uint32_t last = d->idx_last_count;
+    d->idx_last_count = d->slow_idx_count;
     if (!d->idx_ref_valid) {
         d->idx_ref_count = (int32_t)d->slow_idx_count;
         d->idx_ref_valid = 1;
@@ -310,7 +331,27 @@ static void index_check(sd_drive_t *d, uint32_t *faults)
     if (dev > (int32_t)d->cfg.index_tol_counts || dev < -(int32_t)d->cfg.index_tol_counts) {
         d->cm_err = SD_CM_INDEX_DRIFT;
         latch(d, faults, SD_FAULT_ENCODER);
+        return;
     }
+    int64_t turn = (int64_t)(int32_t)(d->slow_idx_count - last);
+    if (turn < 0) turn = -turn;
+    if (turn > (int64_t)pulses * d->enc.cpr + d->cfg.index_tol_counts) {
+        d->cm_err = SD_CM_INDEX_TURNS;
+        latch(d, faults, SD_FAULT_ENCODER);
+    }
+}
+
+/* Encoder plausibility (encplaus.h) at the speed tick: jumps whenever the
+ * stage is on, the back-EMF rule while the current loop runs on the encoder. */
+static void encoder_check(sd_drive_t *d, int32_t dc, uint32_t *faults)
+{
+    int r = sd_encp_counts(&d->encp, dc);
+    if (d->out_mode == SD_OUT_OFF) return;
+    if (r == SD_ENCP_OK && d->out_mode == SD_OUT_FOC && d->loops)
+        r = sd_encp_emf(&d->encp, d->speed_act_mrad_s, d->foc.id_ma, d->foc.iq_ma, d->foc.vd_mv, d->foc.vq_mv);
+    if (r == SD_ENCP_OK) return;
+    d->cm_err = r == SD_ENCP_JUMP ? SD_CM_ENC_JUMP : SD_CM_ENC_EMF;
+    latch(d, faults, SD_FAULT_ENCODER);
 }
 
 /* Homing found its point and stopped: position 0x607C there from now on. */
@@ -421,6 +462,7 @@ static void speed_tick(sd_drive_t *d, int32_t pos_counts, uint32_t *faults)
     int32_t dc = (int32_t)((uint32_t)pos_counts - (uint32_t)d->pos_at_speed_tick);
     d->pos_at_speed_tick = pos_counts;
     d->speed_act_mrad_s = fm_scale_apply(dc, &d->mrad_s_per_count, 0);
+    encoder_check(d, dc, faults);
     if (d->out_mode == SD_OUT_OFF) return;
     latch(d, faults, sd_prot_speed(d->speed_act_mrad_s, d->cfg.speed_limit_mrad_s));
     if (!d->loops) return;
@@ -640,8 +682,9 @@ uint32_t sd_drive_fault_reset(sd_drive_t *d)
     d->faults = before & still;
     d->faults_slow = 0;
     d->faults_seen &= d->faults;
-    if ((before & SD_FAULT_ENCODER) && d->cm_err == SD_CM_INDEX_DRIFT) {
-        /* the encoder slipped: offset and home are gone with it */
+    if ((before & SD_FAULT_ENCODER) && (d->cm_err == SD_CM_INDEX_DRIFT || d->cm_err == SD_CM_INDEX_TURNS ||
+                                        d->cm_err == SD_CM_ENC_EMF || d->cm_err == SD_CM_ENC_JUMP)) {
+        /* the encoder slipped (or stopped, or jumped): offset and home are gone with it */
         d->aligned = c->encoder_absolute;
         d->homed = (c->home_method == 35 || c->home_method == 37);
         d->idx_ref_valid = 0;
@@ -695,6 +738,8 @@ void sd_drive_signals(const sd_drive_t *d, sd_signals_t *s)
     s->home_dist_um = d->home.dist_um;
     s->din = d->din;
     s->out_of_range = d->oor;
+    s->enc_emf_res_mv = d->encp.res_mv;
+    s->enc_emf_peak_mv = d->encp.res_peak_mv;
 }
 
 sd_err_t sd_drive_home_start(sd_drive_t *d)

@@ -17,6 +17,7 @@
 #include "calib.h"
 #include "align.h"
 #include "homing.h"
+#include "encplaus.h"
 #include "fixmath.h"
 
 /* What the FOC stage does this tick (sd_drive_t.out_mode). */
@@ -44,6 +45,7 @@ struct sd_drive {
     sd_ff_t     ff;                 /* position-loop feed-forward (ff.h) */
     sd_traj_t   traj;
     sd_prot_t   prot;
+    sd_encp_t   encp;               /* encoder plausibility (encplaus.h) */
     /* loop state */
     uint16_t speed_cnt, pos_cnt;
     int32_t  pos_at_speed_tick;     /* counts, for the speed estimate */
@@ -93,6 +95,7 @@ struct sd_drive {
     uint8_t  idx_ref_valid;
     uint16_t slow_idx_seq;          /* index snapshot for the position loop */
     uint32_t slow_idx_count;
+    uint32_t idx_last_count;        /* the previous index capture looked at (counts) */
 };
 
 /* Configuration check used by init/configure (SD_OK or SD_ERR_PARAM). */

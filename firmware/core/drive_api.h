@@ -130,6 +130,15 @@ typedef struct sd_drive_config {
     int32_t  ff_acc_q16;           /* acceleration feed-forward: iq in mA per rad/s^2 of the reference's
                                     * acceleration (J / Kt), Q16.16, 0 = off */
     uint32_t ff_filter_us;         /* acceleration estimate's filter time constant, us (default 5000) */
+    /* appended (encoder plausibility, encplaus.h; 0x2017, 0x2018) */
+    uint32_t motor_r_mohm;         /* phase resistance, mOhm (default 1820, Table 1) */
+    uint32_t motor_l_uh;           /* phase inductance Ld = Lq, uH (default 8750) */
+    uint32_t motor_flux_uwb;       /* magnet flux linkage psi_f, uWb (default 182700) */
+    uint32_t enc_emf_window_mv;    /* back-EMF rule: residual allowed beyond a quarter of the expected
+                                    * EMF, mV (default 30000; 0 = rule off) */
+    uint32_t enc_emf_time_us;      /* ... for at most this long, us (default 2000) */
+    uint16_t enc_jump_counts;      /* jump rule: largest change of the counts per speed period from one
+                                    * period to the next (default 64; 0 = rule off) */
 } sd_drive_config_t;
 
 /* Inputs sampled for one current-loop period. */
@@ -195,6 +204,9 @@ typedef struct sd_signals {
     int32_t  home_dist_um;         /* switch edge -> home index measured at the last homing */
     uint8_t  din;                  /* SD_DIN_* at the last position-loop tick */
     int8_t   out_of_range;         /* -1 / +1: enabled beyond the lower / upper soft limit (recovery) */
+    /* appended (encoder plausibility) */
+    int32_t  enc_emf_res_mv;       /* back-EMF rule: last residual |e - omega_e psi|, mV */
+    int32_t  enc_emf_peak_mv;      /* its largest value since the last enable, mV */
 } sd_signals_t;
 
 size_t   sd_drive_size(void);
@@ -267,7 +279,8 @@ sd_err_t sd_drive_set_position_cyclic(sd_drive_t *d, int32_t target_um, int32_t 
 enum {
     SD_FAULT_CURRENT_OFFSET = 128,   /* current-sensor zero outside i_offset_max_counts at power-on */
     SD_FAULT_ENCODER        = 256,   /* encoder direction or counts per electrical turn wrong at the
-                                      * alignment, or the index moved (cm_error says which) */
+                                      * alignment, the index moved, or the encoder implausible while
+                                      * the power stage is on (cm_error says which) */
     SD_FAULT_BRAKE          = 512,   /* the rotor did not follow the alignment: brake closed or blocked */
     SD_FAULT_BREAK          = 1024,  /* hardware break input (gate-driver fault): bridge forced off */
     SD_FAULT_HOMING         = 2048,  /* homing failed: switch or index not found within the search */
@@ -287,7 +300,12 @@ typedef enum sd_cm_err {
     SD_CM_INDEX_DRIFT = 7,     /* the index came back at another count */
     SD_CM_HOME_NO_SWITCH = 8,  /* the home switch did not change within the search distance */
     SD_CM_HOME_NO_INDEX = 9,   /* no index pulse within 1.5 turns after the switch edge */
-    SD_CM_HOME_METHOD = 10     /* 0x6098 method not supported */
+    SD_CM_HOME_METHOD = 10,    /* 0x6098 method not supported */
+    /* appended (encoder plausibility, encplaus.h) */
+    SD_CM_ENC_EMF = 11,        /* the back-EMF the voltages leave disagrees with the encoder's speed
+                                * (frozen or slipping counter) */
+    SD_CM_ENC_JUMP = 12,       /* the counts jumped: an acceleration no rotor makes */
+    SD_CM_INDEX_TURNS = 13     /* the index came back more turns away than index pulses were seen */
 } sd_cm_err_t;
 
 /* Power-stage sequence (sd_signals_t.seq). */

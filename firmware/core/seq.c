@@ -172,8 +172,9 @@ static void react(sd_drive_t *d)
         return;
     case SD_SEQ_ALIGN:
         /* brake open: the field (or the loops) hold while it closes, unless the stage is gone */
-        if (d->brake && !(fresh & SD_FAULT_STAGE & ~(SD_FAULT_ENCODER | SD_FAULT_BRAKE | SD_FAULT_COMMUTATION)))
-            engage(d);
+        if (d->brake && !(fresh & SD_FAULT_STAGE & ~(SD_FAULT_ENCODER | SD_FAULT_BRAKE | SD_FAULT_COMMUTATION)) &&
+            d->cm_err != SD_CM_ENC_EMF && d->cm_err != SD_CM_ENC_JUMP)
+            engage(d);                   /* (a misread encoder cannot hold the leg: off at once) */
         else
             off(d);
         return;
@@ -295,6 +296,7 @@ sd_err_t sd_drive_enable(sd_drive_t *d, bool on)
         d->cm_err = SD_CM_OK;
         d->faults_seen = 0;
         d->stop_done = 0;
+        d->encp.res_peak_mv = 0;
         /* for the split fast path, once the bus has been measured (sd_drive_tick
          * recomputes it every tick anyway) */
         if (d->tick_count) d->inv_vbus_q40 = fm_recip_q40(d->vbus_mv > 1000 ? (uint32_t)d->vbus_mv : 1000u);

@@ -38,7 +38,10 @@ CM_ERRORS = {0: "none", 1: "phase A current-sensor zero out of the window (0x201
              7: "index came back at another count (encoder slipped or miscounts)",
              8: "home switch not found within the search distance",
              9: "no index pulse within 1.5 turns after the switch edge",
-             10: "homing method 0x6098 not supported"}
+             10: "homing method 0x6098 not supported",
+             11: "encoder implausible: the back-EMF disagrees with its speed (frozen or slipping counter)",
+             12: "encoder implausible: the counts jumped (0x2017:3)",
+             13: "index came back more turns away than index pulses were seen"}
 
 class ConnLink:
     """The host tool's connection (python-canopen SDO) in real time."""

@@ -40,6 +40,12 @@ typedef char co_chk_brake_release_us[(sizeof(((sd_drive_config_t *)0)->brake_rel
 typedef char co_chk_brake_engage_us[(sizeof(((sd_drive_config_t *)0)->brake_engage_us) == 4) ? 1 : -1];
 typedef char co_chk_homing_info_index_dist_um[(sizeof(((sd_drive_config_t *)0)->home_index_dist_um) == 4) ? 1 : -1];
 typedef char co_chk_homing_info_index_tol[(sizeof(((sd_drive_config_t *)0)->index_tol_counts) == 2) ? 1 : -1];
+typedef char co_chk_encoder_plaus_emf_window_mv[(sizeof(((sd_drive_config_t *)0)->enc_emf_window_mv) == 4) ? 1 : -1];
+typedef char co_chk_encoder_plaus_emf_time_us[(sizeof(((sd_drive_config_t *)0)->enc_emf_time_us) == 4) ? 1 : -1];
+typedef char co_chk_encoder_plaus_jump_counts[(sizeof(((sd_drive_config_t *)0)->enc_jump_counts) == 2) ? 1 : -1];
+typedef char co_chk_motor_data_r_mohm[(sizeof(((sd_drive_config_t *)0)->motor_r_mohm) == 4) ? 1 : -1];
+typedef char co_chk_motor_data_l_uh[(sizeof(((sd_drive_config_t *)0)->motor_l_uh) == 4) ? 1 : -1];
+typedef char co_chk_motor_data_flux_uwb[(sizeof(((sd_drive_config_t *)0)->motor_flux_uwb) == 4) ? 1 : -1];
 typedef char co_chk_feedforward_vel_q16[(sizeof(((sd_drive_config_t *)0)->ff_vel_q16) == 4) ? 1 : -1];
 typedef char co_chk_feedforward_acc_q16[(sizeof(((sd_drive_config_t *)0)->ff_acc_q16) == 4) ? 1 : -1];
 typedef char co_chk_feedforward_filter_us[(sizeof(((sd_drive_config_t *)0)->ff_filter_us) == 4) ? 1 : -1];
@@ -289,6 +295,16 @@ static const co_od_entry_t co_od_table[CO_OD_ENTRY_COUNT] = {
     {0x2016u, 1u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, can_status_state), 0x00000000u, 0x00000000u, 0x000000FFu, 0},
     {0x2016u, 2u, CO_T_U32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, can_status_bus_off_count), 0x00000000u, 0x00000000u, 0xFFFFFFFFu, 0},
     {0x2016u, 3u, CO_T_U32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, can_status_overrun_count), 0x00000000u, 0x00000000u, 0xFFFFFFFFu, 0},
+    {0x2017u, 0u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, encoder_plaus_count), 0x00000005u, 0x00000000u, 0x000000FFu, 0},
+    {0x2017u, 1u, CO_T_U32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, enc_emf_window_mv), 0x00007530u, 0x00000000u, 0x000F4240u, 0},
+    {0x2017u, 2u, CO_T_U32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, enc_emf_time_us), 0x000007D0u, 0x00000000u, 0x000F4240u, 0},
+    {0x2017u, 3u, CO_T_U16, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 2u, offsetof(sd_drive_config_t, enc_jump_counts), 0x00000040u, 0x00000000u, 0x0000FFFFu, 0},
+    {0x2017u, 4u, CO_T_I32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, encoder_plaus_emf_res_mv), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
+    {0x2017u, 5u, CO_T_I32, CO_A_R, CO_S_RAM, CO_F_APP, 4u, offsetof(co_od_ram_t, encoder_plaus_emf_peak_mv), 0x00000000u, 0x80000000u, 0x7FFFFFFFu, 0},
+    {0x2018u, 0u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, motor_data_count), 0x00000003u, 0x00000000u, 0x000000FFu, 0},
+    {0x2018u, 1u, CO_T_U32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, motor_r_mohm), 0x0000071Cu, 0x00000000u, 0x000F4240u, 0},
+    {0x2018u, 2u, CO_T_U32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, motor_l_uh), 0x0000222Eu, 0x00000000u, 0x000F4240u, 0},
+    {0x2018u, 3u, CO_T_U32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, motor_flux_uwb), 0x0002C9ACu, 0x00000000u, 0x00989680u, 0},
     {0x2020u, 0u, CO_T_U8, CO_A_R, CO_S_RAM, CO_F_APP, 1u, offsetof(co_od_ram_t, feedforward_count), 0x00000003u, 0x00000000u, 0x000000FFu, 0},
     {0x2020u, 1u, CO_T_I32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, ff_vel_q16), 0x00000000u, 0x00000000u, 0x00020000u, 0},
     {0x2020u, 2u, CO_T_I32, CO_A_RW, CO_S_CFG, CO_F_RANGE | CO_F_APP | CO_F_HOOK, 4u, offsetof(sd_drive_config_t, ff_acc_q16), 0x00000000u, 0x00000000u, 0x7FFFFFFFu, 0},

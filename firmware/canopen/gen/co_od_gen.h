@@ -124,6 +124,8 @@ typedef struct co_od_ram {
     int32_t homing_info_dist_um;   /* 0x2014:4 */
     uint32_t can_status_bus_off_count;   /* 0x2016:2 */
     uint32_t can_status_overrun_count;   /* 0x2016:3 */
+    int32_t encoder_plaus_emf_res_mv;   /* 0x2017:4 */
+    int32_t encoder_plaus_emf_peak_mv;   /* 0x2017:5 */
     uint32_t program_status_bytes;   /* 0x2F00:1 */
     uint32_t program_status_crc32;   /* 0x2F00:2 */
     int32_t position_demand;   /* 0x6062:0 */
@@ -224,6 +226,8 @@ typedef struct co_od_ram {
     uint8_t node_status_reset_cause;   /* 0x2015:2 */
     uint8_t can_status_count;   /* 0x2016:0 */
     uint8_t can_status_state;   /* 0x2016:1 */
+    uint8_t encoder_plaus_count;   /* 0x2017:0 */
+    uint8_t motor_data_count;   /* 0x2018:0 */
     uint8_t feedforward_count;   /* 0x2020:0 */
     uint8_t program_status_count;   /* 0x2F00:0 */
     uint8_t program_status_boot_slot;   /* 0x2F00:3 */
@@ -241,7 +245,7 @@ typedef struct co_od_ram {
     char sw_version[33];   /* 0x100A:0 */
 } co_od_ram_t;
 
-#define CO_OD_ENTRY_COUNT 282u
-#define CO_OD_OBJECT_COUNT 87u
+#define CO_OD_ENTRY_COUNT 292u
+#define CO_OD_OBJECT_COUNT 89u
 
 #endif

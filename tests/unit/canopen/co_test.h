@@ -28,6 +28,10 @@ static inline void node_start(void)
     c.brake_fitted = 0;
     c.encoder_absolute = 1;
     c.home_method = 37;
+    /* no motor behind the constant ADC and encoder inputs: voltage with no current and a
+     * still counter is what the encoder plausibility rules trip on (tests/unit/core/test_encplaus.c) */
+    c.enc_emf_window_mv = 0;
+    c.enc_jump_counts = 0;
     TEST_ASSERT_EQUAL(SD_OK, sd_node_init(N, ID, &c));
     drain();
 }

@@ -19,6 +19,11 @@ static void fresh(void)
     C.encoder_absolute = 1;
     C.brake_fitted = 0;
     C.home_method = 37;
+    /* these tests set the encoder and the ADC by hand, with no motor behind them
+     * (a frozen counter under voltage, a counter racing with no current): the
+     * encoder plausibility rules would rightly trip first; test_encplaus.c has them */
+    C.enc_emf_window_mv = 0;
+    C.enc_jump_counts = 0;
     TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_init(&D, &C));
 }
 

@@ -29,6 +29,8 @@ static void start(uint32_t stop_us)
     c.encoder_absolute = 1;              /* commutation known, no brake, home here: */
     c.brake_fitted = 0;                  /* enable = calibration + hold */
     c.home_method = 37;
+    c.enc_emf_window_mv = 0;             /* no motor behind the inputs: voltage, no current, */
+    c.enc_jump_counts = 0;               /* a still counter (test_encplaus.c has the rules) */
     TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_init(&D, &c));
     ticks(20);
     TEST_ASSERT_EQUAL_INT(SD_OK, sd_drive_enable(&D, true));
