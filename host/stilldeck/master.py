@@ -36,6 +36,10 @@ What it does (CiA 301 / CiA 402 master; docs/host-tool.md has the figures):
    1e-20 per cycle); the MRU after
    ``mru_timeout_s`` (meanwhile the prediction is extrapolated at most
    ``mru_extrapolate_s`` beyond its usual horizon and then held, smoothly);
+   every MRU sample passes the plausibility gate (:mod:`stilldeck.mru_gate`:
+   range ends, value, rate and acceleration bounds) before the predictor sees
+   it; a rejected one counts as not received, so ``mru_timeout_s`` without a
+   plausible sample is the same loss as a silent MRU;
    a drive leaving Operation Enabled, its EMCY, its boot-up, another master's
    SYNC or heartbeat stop at once. Any of them -> the coordinated stop;
 6. coordinated stop (:meth:`abort`, or any supervision error): every leg on
@@ -64,6 +68,7 @@ import numpy as np
 from . import cia402
 from . import kinematics
 from . import workspace
+from .mru_gate import GateConfig, MruGate
 from .errors import abort_meaning
 from .estimator import OnlineDeckEstimator
 
@@ -199,7 +204,7 @@ class CompensationMaster:
                  heartbeat_timeout_s=1.0, tpdo_timeout_s=0.1, state_timeout_s=2.0,
                  sync_phase_s=None, feedforward=True, log=None, listen_s=0.3, envelope_policy="saturate",
                  envelope_config=None, mru_extrapolate_s=0.05, still_um=25, still_speed_um_s=5000,
-                 still_timeout_s=1.0):
+                 still_timeout_s=1.0, mru_gate=None):
         if not 0.0005 <= cycle_s <= 0.1:
             raise ValueError(f"cycle {cycle_s * 1e3:g} ms outside 0.5..100 ms")
         if envelope_policy not in workspace.POLICIES:
@@ -217,6 +222,10 @@ class CompensationMaster:
         self.lead_s = 2 * cycle_s if lead_s is None else lead_s
         self.ramp_s, self.settle_s, self.duration_s = ramp_s, settle_s, duration_s
         self.predictor = predictor if predictor is not None else OnlineDeckEstimator()
+        # the MRU plausibility gate: a MruGate, a GateConfig for one, or None for the defaults
+        if mru_gate is not None and not isinstance(mru_gate, (MruGate, GateConfig)):
+            raise ValueError(f"mru_gate must be a MruGate or a GateConfig, got {type(mru_gate).__name__}")
+        self.mru_gate = mru_gate if isinstance(mru_gate, MruGate) else MruGate(mru_gate)
         self.mru_latency_s = mru_latency_s
         self.mru_period_s = 1.0 / mru_rate_hz
         self.mru_extrapolate_s = mru_extrapolate_s
@@ -356,7 +365,7 @@ class CompensationMaster:
         if self._mru_t is not None:       # samples are a period apart: never closer than half of one
             t_meas = max(t_meas, self._mru_t + 0.5 * self.mru_period_s)   # (a burst of late frames)
         self._mru_counter = cnt
-        if valid:
+        if valid and self.mru_gate.accept(t_meas, h, r, p):
             self._mru_t, self._mru_valid_rx = t_meas, t_arr
             self.predictor.update(t_meas, h, r, p)
             self.mru_frames += 1
@@ -450,8 +459,13 @@ class CompensationMaster:
                 return
         if self.state in ("ramp-in", "run") and (self._mru_valid_rx is None or
                                                  t - self._mru_valid_rx > self.mru_timeout_s):
-            self._fail("supervision", "motion reference unit (node 0x30, COB-ID 0x1B0) silent for "
-                       f"{self.mru_timeout_s * 1e3:.0f} ms (no valid frame)")
+            g = self.mru_gate
+            if g.run:                      # frames came, but none plausible
+                self._fail("supervision", "motion reference unit (node 0x30, COB-ID 0x1B0): no plausible sample "
+                           f"for {self.mru_timeout_s * 1e3:.0f} ms ({g.run} rejected, the last: {g.reason})")
+            else:
+                self._fail("supervision", "motion reference unit (node 0x30, COB-ID 0x1B0) silent for "
+                           f"{self.mru_timeout_s * 1e3:.0f} ms (no valid frame)")
 
     # SDO (expedited) ---------------------------------------------------------
     def _sdo_download_all(self, index, sub, fmt, value, nodes=None, best_effort=False):
@@ -844,6 +858,7 @@ class CompensationMaster:
                 "error_kind": self.error.kind if self.error else None,
                 "cycles": self.cycles, "overruns": self.overruns, "mru_frames": self.mru_frames,
                 "mru_lost": self._mru_lost, "mru_held_cycles": self.mru_held_cycles,
+                "mru_rejected": self.mru_gate.rejected, "mru_reject_reason": self.mru_gate.reason,
                 "cycle_ms": self.cycle_s * 1e3, "lead_ms": self.lead_s * 1e3,
                 "latency_est_ms": 1e3 * float(np.mean(lat)) if lat else None,
                 "limits": {"stroke_min_um": [int(v) for v in self.limits.stroke_min_um],
