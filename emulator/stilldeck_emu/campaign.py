@@ -59,6 +59,14 @@ PREROLL_S = 3.0              # CANopen set-up, the enable sequence (calibration,
 # does not home the legs over CAN (an incremental encoder reads 0 wherever the leg
 # stood), so from a random power-up stroke it would compensate around the wrong zero.
 PLANT_OVERRIDES = dict(powerup_stroke=False)
+# --powerup random: the full non-ideal plant, every leg wherever it stood; the
+# drives are commissioned (aligned, homed: method 5) over CAN in the pre-roll
+# (CanLoop(commission=...), the code of `stilldeck commission`), then the
+# master ramps in from the homed strokes (about -85 mm) over RANDOM_RAMP_S
+POWERUPS = ("mid", "random")
+COMMISSION = {"home_method": 5, "budget_s": 150.0}       # commissioning the six in turn: 116 s (seed 0)
+COMMISSION_OVERRIDES = {"home_speed_fast_um_s": 30000}   # 0x6099:1: the switch search at 30 mm/s
+RANDOM_RAMP_S = 3.0
 DURATION_S = 6.0
 STILL_WITHIN_S = 0.5
 END_STOP_SPEED_MM_S = 10.0
@@ -199,7 +207,7 @@ ROWS = [
 ]
 ROW_NAMES = [r.name for r in ROWS]
 # the short form inside make test: rows that pass today, short runs
-SHORT_ROWS = ("reference", "loss-1%", "gate-fault", "master-killed")
+SHORT_ROWS = ("reference", "loss-1%", "gate-fault", "encoder-frozen", "mru-out-of-range", "master-killed")
 SHORT_DURATION_S = 3.5
 
 
@@ -316,7 +324,7 @@ class _Recorder:
 
 
 def run_row(row, *, duration_s=DURATION_S, t_event=T_EVENT_S, seed=0, plant="nonideal", fw=None,
-            reference=None, on_progress=None):
+            reference=None, on_progress=None, powerup="mid"):
     """Run one row; returns its dict (figures, expected, passed, why). reference: the
     reference row's dict (its residual), for the rows expected to compensate."""
     from . import fw as fwmod
@@ -329,11 +337,21 @@ def run_row(row, *, duration_s=DURATION_S, t_event=T_EVENT_S, seed=0, plant="non
     if row.t_event is not None:
         t_event = row.t_event
     scen = make_scenario(row.scenario, seed=seed, **row.sea)
-    cfg = SimConfig(plant=PlantConfig.preset(plant, **(PLANT_OVERRIDES if plant == "nonideal" else {})))
+    if powerup not in POWERUPS:
+        raise ValueError("powerup must be one of %s, got %r" % (", ".join(POWERUPS), powerup))
+    random_up = powerup == "random" and plant == "nonideal"
+    over = PLANT_OVERRIDES if plant == "nonideal" and not random_up else {}
+    cfg = SimConfig(plant=PlantConfig.preset(plant, **over))
     cfg.chunk_s = via_can.DEFAULT_CHUNK_S
+    extra = {}
+    if random_up:
+        cfg.ramp_s = RANDOM_RAMP_S
+        cfg.config_overrides = dict(COMMISSION_OVERRIDES)
+        extra = dict(commission=dict(COMMISSION))
     lead_ms = 2 * via_can.DEFAULT_CYCLE_MS + cfg.chunk_s * 1e3 + row.lead_extra_ms
     loop = via_can.CanLoop(scen, seed=seed, chunk_s=cfg.chunk_s, ramp_s=cfg.ramp_s, fw=fw, lead_ms=lead_ms,
-                           raise_on_fault=False, preroll_s=PREROLL_S, mru_in_preroll=True)
+                           raise_on_fault=False, preroll_s=PREROLL_S + (cfg.ramp_s - 1.0), mru_in_preroll=True,
+                           **extra)
     ctx = Ctx(loop, cfg=cfg, t_event=t_event, seed=seed)
     if row.prepare is not None:
         row.prepare(ctx)
@@ -491,7 +509,7 @@ def _judge(out, row, reference):
 # ---- the campaign ----------------------------------------------------------------------------
 
 def run_campaign(names=None, *, duration_s=DURATION_S, t_event=T_EVENT_S, seed=0, plant="nonideal",
-                 progress=None, log=None):
+                 progress=None, log=None, powerup="mid"):
     """Run the rows (all by default); returns the JSON-ready dict."""
     from . import fw as fwmod
     names = list(names or ROW_NAMES)
@@ -517,7 +535,7 @@ def run_campaign(names=None, *, duration_s=DURATION_S, t_event=T_EVENT_S, seed=0
             if bar is not None:
                 bar.set_description(r.name)
             d = run_row(r, duration_s=duration_s, t_event=t_event, seed=seed, plant=plant, fw=fw, reference=ref,
-                        on_progress=bar.update if bar is not None else None)
+                        on_progress=bar.update if bar is not None else None, powerup=powerup)
             if r.name == "reference":
                 ref = d
             out.append(d)
@@ -527,7 +545,8 @@ def run_campaign(names=None, *, duration_s=DURATION_S, t_event=T_EVENT_S, seed=0
         if bar is not None:
             bar.close()
     regime = out[0]["regime"] if out else plant
-    return {"regime": regime, "scenario": SCENARIO, "seed": seed, "duration_s": duration_s, "t_event_s": t_event,
+    return {"regime": regime, "powerup": powerup, "scenario": SCENARIO, "seed": seed, "duration_s": duration_s,
+            "t_event_s": t_event,
             "bars": {"tilt_max_deg": TILT_MAX_DEG, "end_stop_speed_max_mm_s": END_STOP_SPEED_MM_S,
                      "residual_factor": RESIDUAL_FACTOR, "still_within_s": STILL_WITHIN_S},
             "rows": out, "passed": all(d["passed"] for d in out)}
@@ -574,6 +593,10 @@ def register(subparsers, positive_float, seed_type):
     p.add_argument("--plant", choices=("nonideal", "ideal"), default="nonideal",
                    help="plant regime (default nonideal: brakes, commissioning; legs at mid-stroke at power-up; "
                    "ideal has no brakes, so no stop can end braked there)")
+    p.add_argument("--powerup", choices=POWERUPS, default="mid",
+                   help="mid (default): every leg at mid-stroke at power-up (the drives are not homed); random: "
+                   "the full non-ideal plant, the legs wherever they stood, commissioned and homed over CAN in "
+                   "the pre-roll (about two minutes of simulated time per row)")
     p.add_argument("--short", action="store_true",
                    help=("the short form of make test: rows %s, %g s each" % (",".join(SHORT_ROWS), SHORT_DURATION_S)
                          ).replace("%", "%%"))
@@ -601,10 +624,12 @@ def cmd_campaign(args):
               file=sys.stderr)
         return 2
     log = None if sys.stderr.isatty() else (lambda m: print(m, file=sys.stderr, flush=True))
-    result = run_campaign(names, duration_s=duration, seed=args.seed, plant=args.plant, log=log)
+    result = run_campaign(names, duration_s=duration, seed=args.seed, plant=args.plant, log=log,
+                          powerup=args.powerup)
     result["command"] = "stilldeck-emu campaign" + (" --short" if args.short else "") + (
         " --rows " + ",".join(args.rows) if args.rows else "") + (
-        " --duration %g" % args.duration if args.duration else "") + (" --seed %d" % args.seed if args.seed else "")
+        " --duration %g" % args.duration if args.duration else "") + (" --seed %d" % args.seed if args.seed else "") + (
+        " --powerup %s" % args.powerup if args.powerup != "mid" else "")
     if args.json:
         print(json.dumps(result))
     else:

@@ -191,8 +191,11 @@ def test_short_campaign_passes_with_its_figures():
             assert k in r, (r["name"], k)
         assert r["excursion_deg"] <= campaign.TILT_MAX_DEG
     assert by["loss-1%"]["frames_lost"] > 20 and by["reference"]["frames_lost"] == 0
-    for name in ("gate-fault", "master-killed"):
+    for name in ("gate-fault", "encoder-frozen", "mru-out-of-range", "master-killed"):
         assert by[name]["still_braked_after_s"] <= by[name]["within_s"]
+    # the encoder plausibility check (0x7305 within ms) and the MRU gate (the lost-MRU stop)
+    assert by["encoder-frozen"]["emcy_seen"] == ["0x7305"] and by["encoder-frozen"]["reaction_after_s"] < 0.02
+    assert "no plausible sample" in by["mru-out-of-range"]["master_error"]
     assert by["reference"]["still_braked_after_s"] is None and by["reference"]["master_state"] == "run"
 
 

@@ -35,8 +35,7 @@ def test_good_samples_pass_clean_and_noisy():
     # the noise cases: 10 % of the heave amplitude, 1 % of the angles (scenarios.NOISE_FRACTION)
     t, y = _regular(12000, noise=(0.006, 0.01 * math.radians(2), 0.01 * math.radians(2)), seed=3)
     g = MruGate()
-    ok = _feed(g, t, y)
-    assert ok.mean() > 0.9999, g.reason
+    assert _feed(g, t, y).all(), g.reason
 
 
 def test_range_ends_values_jumps_and_rates_are_rejected():
