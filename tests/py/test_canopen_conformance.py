@@ -64,6 +64,11 @@ class Bridge:
         self.cfg = ffi.new("sd_drive_config_t *")
         lib.sd_drive_default_config(self.cfg)
         fw.ideal_plant_config(self.cfg)   # the motor model needs no commissioning (no angle, no brake)
+        # the motor model turns iq_ref into torque with no electrical side (the ADC reads 0 A):
+        # voltage without current is what the encoder plausibility rules trip on
+        # (firmware/core/encplaus.h; tests/unit/core/test_encplaus.c has them)
+        self.cfg.enc_emf_window_mv = 0
+        self.cfg.enc_jump_counts = 0
         self.motor = MotorModel(self.cfg.encoder_cpr)
         self.vbus_adc = 2822          # 310 V of 450 V full scale
         self.node_id = node_id
