@@ -33,11 +33,13 @@ bench-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
 demo-emu: $(STAMP_VENV) $(EMU_HIL_LIB)
 	$(VENV)/bin/stilldeck-emu compare --duration $(EMU_DEMO_DURATION) --setpoints all
 
-# The BP-PID sensitivity sweep (docs/bppid-sensitivity.md): ~50 runs, not in make test.
+# The BP-PID sensitivity sweep (docs/bppid-sensitivity.md): 90 runs of 20 s, ~20 min
+# on 2 processes; not in make test.
 EMU_SWEEP_DURATION ?= 20
+EMU_SWEEP_JOBS ?= 2
 .PHONY: sweep-bppid
 sweep-bppid: $(STAMP_VENV) $(EMU_HIL_LIB)
-	$(PY) -m stilldeck_emu.sensitivity --duration $(EMU_SWEEP_DURATION)
+	$(PY) -m stilldeck_emu.sensitivity --duration $(EMU_SWEEP_DURATION) --jobs $(EMU_SWEEP_JOBS)
 
 # docs/commissioning.md "Figures": the non-ideal plant commissioned over the
 # emulated bus by stilldeck.commission (20 seeds, 20 homings, six legs; ~15 min)

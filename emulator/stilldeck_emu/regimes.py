@@ -40,7 +40,7 @@ reading that lands near the paper's regular case (tested in
 tests/py/test_emu_paper.py and docs/emulator.md, "Paper regime": radians 0.68 mm,
 revolutions 3.6 mm, rpm 5.4 mm, paper 4.009 mm). It is a unit interpretation
 applied to all gains and all cases alike, not a fit: the BP-PID's output scales
-are read in the same units (2 x the PID's, as the firmware's defaults).
+are read in the same units (1.5, 1.5, 1 x the PID's, as the firmware's defaults).
 
 The ideal voltage source. The paper's motor model (eq. 25) has no inverter limit.
 Here the bus is raised to 380 V (PAPER_VBUS_V, below the drive's 400 V

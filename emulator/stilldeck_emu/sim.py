@@ -344,12 +344,12 @@ class SimConfig:
     feedforward: bool = True
     lookahead_s: float | None = None
     metric_start_s: float | None = None     # None: min(2 s, duration / 2)
-    # The regular case needs up to 197 rad/s on legs 3-4 (209 mm/s of stroke);
-    # the firmware's default clamp (150 rad/s) and trip (180 rad/s) are below
-    # that, so the emulator raises them (the 310 V bus still limits the speed
-    # through the back-EMF, ~188 rad/s; that is modelled, not hidden).
-    speed_max_mrad_s: int = 240000
-    speed_limit_mrad_s: int = 260000
+    # the drives' speed clamp and over-speed trip; None: the firmware's defaults
+    # (240 / 250 rad/s from the motor's back-EMF, docs/fixed-point.md), which serve
+    # the regular case's 197 rad/s (the 310 V bus still limits the speed through
+    # the back-EMF, ~188 rad/s; that is modelled, not hidden)
+    speed_max_mrad_s: int | None = None
+    speed_limit_mrad_s: int | None = None
     config_overrides: dict = field(default_factory=dict)   # sd_drive_config_t fields, applied last
     # the plant: regime and per-leg non-idealities (plant.PlantConfig), timed faults
     plant: PlantConfig = field(default_factory=lambda: PlantConfig.preset(plantmod.DEFAULT_PLANT))
@@ -577,8 +577,10 @@ class Simulation:
             if self.cfg.encoder_cpr:
                 cfg.encoder_cpr = int(self.cfg.encoder_cpr)
             cfg.posctrl = self.posctrl
-            cfg.speed_max_mrad_s = self.cfg.speed_max_mrad_s
-            cfg.speed_limit_mrad_s = self.cfg.speed_limit_mrad_s
+            if self.cfg.speed_max_mrad_s is not None:
+                cfg.speed_max_mrad_s = self.cfg.speed_max_mrad_s
+            if self.cfg.speed_limit_mrad_s is not None:
+                cfg.speed_limit_mrad_s = self.cfg.speed_limit_mrad_s
             cfg.bp_seed = (self.seed * 7919 + leg) & 0xFFFFFFFF
             for k, v in ctl_ff.items():
                 setattr(cfg, k, v)

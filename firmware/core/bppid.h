@@ -5,8 +5,9 @@
  * E_N = 1 rad; each clamped to +-4; the constant 1 is the bias). Hidden layer:
  * 5 tanh neurons. Output layer: 3 neurons with g(x) = (1 + tanh x)/2, scaled:
  * Kp = g(net_1) * kp_scale, Ki = g(net_2) * ki_scale, Kd = g(net_3) * kd_scale.
- * With scale = 2 x the PID gains and small initial output weights, the initial
- * gains sit near the PID's (g ~ 0.5).
+ * With small initial output weights the initial gains sit at half the scales
+ * (g ~ 0.5); the drive's default scales (1.5, 1.5, 1 x the PID's) bound the
+ * gains in a box whose corner is a stable loop (drive.c).
  *
  * Incremental PID at period T with the filtered derivative d of pid.h, written
  * so that the accumulated output stays consistent when the gains change:

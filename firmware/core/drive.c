@@ -33,8 +33,11 @@ void sd_drive_default_config(sd_drive_config_t *c)
     c->reduction_x1000 = 1500;
     c->i_limit_ma = 15000;
     c->iq_max_ma = 10000;              /* 13.7 N m, 12.9 kN of leg force */
-    c->speed_limit_mrad_s = 180000;    /* back-EMF at 310 V allows ~188 rad/s */
-    c->speed_max_mrad_s = 150000;      /* 159 mm/s of stroke */
+    /* speeds from the motor's back-EMF constant (Table 1: p psi_f = 0.9135 V
+     * phase peak per rad/s) and the top of the bus range (vbus_max 400 V),
+     * docs/fixed-point.md "Speed limits": */
+    c->speed_limit_mrad_s = 250000;    /* line-to-line EMF 400 V at 253 rad/s: the diodes feed the bus */
+    c->speed_max_mrad_s = 240000;      /* the voltage circle 0.96 Vdc/sqrt3 at 400 V: 243 rad/s; 255 mm/s */
     c->stroke_min_um = -98000;         /* 2 mm inside the end stops (326 / 526 mm) */
     c->stroke_max_um = 98000;
     c->following_window_um = 20000;
@@ -53,9 +56,15 @@ void sd_drive_default_config(sd_drive_config_t *c)
     c->pid_kd_q16 = 491520;            /* 7.5 (rad/s)/(rad/s) */
     c->bp_eta_q16 = 6554;              /* 0.1 */
     c->bp_alpha_q16 = 19661;           /* 0.3 */
-    c->bp_kp_scale_q16 = 29491200;     /* 450: g = 0.5 gives the PID's 225 */
-    c->bp_ki_scale_q16 = 4915200;      /* 75 */
-    c->bp_kd_scale_q16 = 983040;       /* 15 */
+    /* BP-PID output scales: the gains' box Kp <= 337.5, Ki <= 56.25, Kd <= 7.5
+     * (1.5, 1.5, 1 x the PID's). The network drives Kp to its bound (the known
+     * sign's gradient e*e >= 0), so the box's corner must be a stable loop: with
+     * the 20 ms D filter the high-frequency gain is Kp + Kd / 0.02 s; 712 at this
+     * corner is stable, 825 (Kp 450, Kd 7.5) and more limit-cycle at 50-60 Hz
+     * against the 100 Hz speed loop (docs/emulator.md, "BP-PID"). */
+    c->bp_kp_scale_q16 = 22118400;     /* 337.5: g = 0.5 gives 169, 2/3 the PID's 225 */
+    c->bp_ki_scale_q16 = 3686400;      /* 56.25 */
+    c->bp_kd_scale_q16 = 491520;       /* 7.5 */
     c->bp_seed = 1;
     c->pid_d_filter_us = 20000;        /* >= Kd_max * T keeps the discrete D loop stable */
     c->sync_stop_us = 100000;          /* synchronised stop: 100 ms (contracts.md section 2) */

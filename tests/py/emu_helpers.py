@@ -68,7 +68,7 @@ def require_libs():
 
 
 def enabled_drives(ffi, lib, step_um, elec_offsets=None):
-    """Six firmware drives (defaults, the emulator's speed limits), enabled and sent
+    """Six firmware drives (the firmware's defaults), enabled and sent
     to leg * step_um with a 5 ms interpolation. Returns (drives, keep-alive, last config)."""
     from stilldeck_emu import fw as fwmod
     out, keep = [], []
@@ -76,7 +76,6 @@ def enabled_drives(ffi, lib, step_um, elec_offsets=None):
         cfg = ffi.new("sd_drive_config_t *")
         lib.sd_drive_default_config(cfg)
         fwmod.ideal_plant_config(cfg)            # the kernel's plant is the ideal one
-        cfg.speed_max_mrad_s, cfg.speed_limit_mrad_s = 240000, 260000
         if elec_offsets is not None:
             cfg.elec_offset_counts = int(round(elec_offsets[leg]))
         buf = ffi.new("uint64_t[]", lib.sd_drive_size() // 8 + 1)

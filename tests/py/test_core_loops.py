@@ -189,7 +189,7 @@ def test_long_closed_loop_bppid_bounded_and_not_worse_than_pid(long_loops, ff):
         return float(np.mean(o["ref_um"][sel] - o["act_um"][sel]))
 
     assert abs(mean_last(bp)) <= LONG_MEAN_BOUND[0] * abs(mean_last(pid)) + LONG_MEAN_BOUND[1]
-    for key, scale in zip(("kp", "ki", "kd"), (450.0, 75.0, 15.0)):
+    for key, scale in zip(("kp", "ki", "kd"), (337.5, 56.25, 7.5)):   # the default output scales
         g = bp[key][bp["t"] >= 1.0] / scale
         assert np.all(np.isfinite(g)) and g.min() >= 0.05 and g.max() <= 1.0, key
     assert np.ptp(bp["kp"]) > 10.0                   # it did learn

@@ -79,7 +79,7 @@ def test_paper_regime_config():
     assert cfg.chunk_s == pytest.approx(1e-3) and cfg.vbus_v == regimes.PAPER_VBUS_V
     assert cfg.feedforward is False
     assert cfg.config_overrides["pid_kp_q16"] == round(225 * 65536 / (2 * math.pi))
-    assert cfg.config_overrides["bp_kp_scale_q16"] == round(450 * 65536 / (2 * math.pi))
+    assert cfg.config_overrides["bp_kp_scale_q16"] == round(337.5 * 65536 / (2 * math.pi))
     keep = SimConfig(vbus_v=340.0)
     regimes.configure("paper", keep, keep_vbus=True)
     assert keep.vbus_v == 340.0

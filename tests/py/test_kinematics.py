@@ -59,7 +59,7 @@ def test_heave_interval_puts_each_leg_exactly_on_its_limit():
 
 
 def test_motor_speed_clamp_in_stroke_units():
-    # the firmware's 150 rad/s default is "159 mm/s of stroke" (drive.c)
+    # 150 rad/s (the former firmware default) is 159 mm/s of stroke
     assert kin.speed_um_s_from_mrad_s(150000) == pytest.approx(159155, abs=1)
 
 

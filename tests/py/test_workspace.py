@@ -95,7 +95,7 @@ def test_tilt_beyond_the_stroke_is_scaled_not_clipped():
 
 
 def test_legs_too_slow_for_the_sea_are_kept_within_their_speed():
-    # the paper's regular case needs 209 mm/s on legs 3-4; the firmware default clamp is 159 mm/s
+    # the paper's regular case needs 209 mm/s on legs 3-4; a clamp of 159 mm/s (150 rad/s) is too slow
     from stilldeck_emu import scenarios
     d = scenarios.make_scenario("regular").deck_motion(np.arange(0, 20, DT))
     q = np.stack([d.heave_m, d.roll_rad, d.pitch_rad], -1)

@@ -36,8 +36,8 @@ class RefConfig:
     reduction: float = 1.5
     i_limit: float = 15.0
     iq_max: float = 10.0
-    speed_limit: float = 180.0         # rad/s
-    speed_max: float = 150.0
+    speed_limit: float = 250.0         # rad/s
+    speed_max: float = 240.0
     stroke_min_um: float = -98000
     stroke_max_um: float = 98000
     following_window_um: float = 20000
@@ -54,9 +54,9 @@ class RefConfig:
     pid_kd: float = 7.5
     bp_eta: float = 6554 / 65536
     bp_alpha: float = 19661 / 65536
-    bp_kp_scale: float = 450.0
-    bp_ki_scale: float = 75.0
-    bp_kd_scale: float = 15.0
+    bp_kp_scale: float = 337.5
+    bp_ki_scale: float = 56.25
+    bp_kd_scale: float = 7.5
     bp_seed: int = 1
     pid_d_filter: float = 0.020        # s
     bp_grad: int = 0                   # 0 consistent, 1 paper

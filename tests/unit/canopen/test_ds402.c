@@ -117,13 +117,14 @@ static void test_csp_target_latched_on_sync_and_interpolated(void)
     TEST_ASSERT_EQUAL(200, s.pos_ref_um);
     TEST_ASSERT_EQUAL(200, (int32_t)rd(0x6062, 0));
     /* a jump faster than the leg can go (20 mm in 2 ms) is rate-limited to the
-     * drive's top speed, 159 mm/s with the default config: 20 mm take ~126 ms */
+     * drive's top speed, 255 mm/s with the default config (240 rad/s): 20 mm
+     * take ~79 ms, 63 ms reach 200 um + 16.0 mm */
     d[0] = 0x20; d[1] = 0x4E;                                          /* 20000 um */
     send(0x300 + ID, 8, d);
     sync_frame();
     ticks(20 * 63);
     sd_drive_signals(sd_node_drive(N), &s);
-    TEST_ASSERT_INT_WITHIN(600, 10100, s.pos_ref_um);
+    TEST_ASSERT_INT_WITHIN(600, 16200, s.pos_ref_um);
     /* beyond the software limit: the RPDO gets the SDO write's checks, so
      * it is refused whole (EMCY 0x8200), the target stays */
     sd_node_stats_t st;

@@ -116,7 +116,7 @@ static void test_no_extrapolation_without_a_declared_cycle(void)
     /* a jump the top speed stretches is a single set-point even with a declared cycle */
     TEST_ASSERT_EQUAL_HEX32(0, sdo_write(0x60C2, 1, 5, 1));
     for (int k = 0; k < 3; k++) { t += 100; cycle(t, 20000, true, true); }
-    t += 3000;                                                     /* 3 mm in 5 ms: 19 ms at 159 mm/s */
+    t += 3000;                                                     /* 3 mm in 5 ms: 12 ms at 255 mm/s */
     cycle(t, 20000, true, true);
     ms(100);
     TEST_ASSERT_EQUAL_INT32(t, ref_um());                          /* there, and held */
