@@ -279,6 +279,12 @@ def to_markdown(table, corners, duration, seed, cmd_args=""):
               "plain setpoints the former default (2 x all three, K_hf 1200 1/s) limit-cycles, which the "
               "large lag residual of the regular case hides and the small irregular roll residual does "
               "not. The default (1.5, 1.5, 1 x the PID's) keeps the corner at 712 1/s.",
+              "* Learning rate 0.01 in the paper regime's regular case tripped leg 3 on following error "
+              "(4.2 s): its Kp swung between 0.01 and its bound 53.7 within 250 ms, the network's outputs "
+              "saturating with the sign of the error (errors of several rad there, against E_N = 1 rad); "
+              "with scales 2 x (the former default) the same rate does not trip, with 1.5 x all three it "
+              "does. A network that can take Kp to ~0 opens the loop; a floor on the gains is the open "
+              "fix (not made).",
               "* Output scales 1 x PID: the gains can only be at or below the PID's (g < 1), so BP-PID is "
               "at best the PID; rows a few % worse than PID are that bound, not a fault.",
               "* The paper's gradient (the increments de, dd) is ~100x weaker than the implemented "
