@@ -7,6 +7,8 @@
     stilldeck-emu ik --pose x,y,z,roll,pitch,yaw [--json]     (mm and degrees)
     stilldeck-emu vessel {bem,convert,show,check}             (vessel_cli.py)
     stilldeck-emu campaign [--rows NAME,...] [--duration S] [--seed N] [--json] [--short]   (campaign.py)
+    stilldeck-emu sweep --hs LIST --tp LIST --heading LIST ... --out DIR   (sweep.py, on Dask)
+    stilldeck-emu operability RESULTS [--out FILE.png] [--limit heave_mm=20,...] [--scatter FILE.csv]
 
 run and compare take --vessel NAME | --vessel-rao FILE (vessel_cli.py).
 
@@ -32,6 +34,10 @@ except Exception:                       # noqa: BLE001 - missing or broken: no C
 
 class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+if __name__ == "__main__":      # python -m stilldeck_emu.cli: the modules that raise it import the package's
+    from stilldeck_emu.cli import CliError  # noqa: F811
 
 
 def _positive_float(text):
@@ -453,6 +459,10 @@ def build_parser():
 
     from . import campaign
     campaign.register(sub, _positive_float, _seed)
+
+    from . import operability, sweep
+    sweep.register(sub, _positive_float)
+    operability.register(sub)
 
     if _can_cli is not None:
         add_plant_regime(_can_cli.register(sub))     # serve
