@@ -54,6 +54,7 @@ DEMO_TARGETS :=
 -include firmware/port/host/host.mk
 -include firmware/port/stm32f405/target.mk
 -include emulator/emulator.mk
+-include emulator/operability.mk
 -include host/host.mk
 -include tests/vcan/vcan.mk
 

@@ -257,10 +257,10 @@ def plot(grids, limits, path, *, metric, stat, context, shares):
             v = np.where(g["values"][a] > 0, g["values"][a], vmin)
             mesh = ax.pcolormesh(_edges(g["tp"]), _edges(g["hs"]), np.ma.masked_invalid(v), norm=norm,
                                  cmap="viridis", shading="flat")
-            if lim is not None and min(len(g["hs"]), len(g["tp"])) >= 2:
-                vv = np.where(np.isfinite(g["values"][a]), g["values"][a], vmax * 10)
-                ax.contour(g["tp"], g["hs"], vv, levels=[lim], colors="white", linewidths=2.0)
-                ax.contour(g["tp"], g["hs"], vv, levels=[lim], colors="black", linewidths=0.8, linestyles="--")
+            vv = np.ma.masked_invalid(g["values"][a])        # no contour through cells without a result
+            if lim is not None and min(len(g["hs"]), len(g["tp"])) >= 2 and vv.min() < lim < vv.max():
+                ax.contour(g["tp"], g["hs"], vv, levels=[lim], colors="white", linewidths=2.4)
+                ax.contour(g["tp"], g["hs"], vv, levels=[lim], colors="red", linewidths=1.0, linestyles="--")
             for mask, mk, col, lab in ((g["faulted"], "s", "red", "drive fault"),
                                        (g["failed"], "x", "red", "run failed"),
                                        (g["breaking"], "x", "0.6", "sea too steep")):
@@ -275,9 +275,7 @@ def plot(grids, limits, path, *, metric, stat, context, shares):
             if r == len(heads) - 1:
                 ax.set_xlabel("Tp, s")
             if c == 0:
-                share = shares.get(h)
-                ax.set_ylabel("heading %g deg\nHs, m" % h)
-                ax.set_title("workable: %s" % share, fontsize=9, loc="left")
+                ax.set_ylabel("heading %g deg: workable\n%s\nHs, m" % (h, shares.get(h)), fontsize=9)
             if r == 0:
                 ax.set_title("%s residual %s%s" % (metric.upper(), AXIS_LABELS[a],
                              "  (limit %g)" % lim if lim else "  (no limit)"), fontsize=10)
