@@ -16,6 +16,24 @@ def load_hil():
         pytest.skip(str(e))
 
 
+def _load_libs():
+    from stilldeck_emu import fw, kernel
+    kernel.load()
+    fw.load()
+
+
+def libs_ok():
+    """True when the firmware library and the kernel load."""
+    try:
+        _load_libs()
+        return True
+    except Exception:  # noqa: BLE001
+        return False
+
+
+needs_libs = pytest.mark.skipif(not libs_ok(), reason="kernel/firmware library not built")
+
+
 def deck_rows(n, dt, amp=1.0):
     """n + 1 kernel deck rows every dt: heave 60 mm, roll 30 mrad, pitch 20 mrad at 2.1 s, times amp."""
     t = np.arange(n + 1) * dt
@@ -60,9 +78,7 @@ def fw_can_ready():
 def require_libs():
     """Skip unless the kernel and the firmware library load."""
     try:
-        from stilldeck_emu import fw, kernel
-        kernel.load()
-        fw.load()
+        _load_libs()
     except Exception as e:  # noqa: BLE001
         pytest.skip("kernel/firmware library not built: %s" % e)
 

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from emu_helpers import needs_libs
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -14,19 +15,6 @@ def _run(*args, timeout=120):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.run([sys.executable, "-m", "stilldeck_emu.cli", *args], capture_output=True,
                           text=True, timeout=timeout, env=env)
-
-
-def _libs_ok():
-    try:
-        from stilldeck_emu import fw, kernel
-        kernel.load()
-        fw.load()
-        return True
-    except Exception:  # noqa: BLE001
-        return False
-
-
-needs_libs = pytest.mark.skipif(not _libs_ok(), reason="kernel/firmware library not built")
 
 
 @pytest.mark.parametrize("args, needle", [

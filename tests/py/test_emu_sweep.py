@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from emu_helpers import needs_libs
 
 from stilldeck_emu import operability, sweep
 
@@ -39,19 +40,6 @@ def _cli(*args, timeout=None):
         except SystemExit as e:             # argparse
             rc = e.code
     return _Done(rc, out.getvalue(), err.getvalue())
-
-
-def _libs_ok():
-    try:
-        from stilldeck_emu import fw, kernel
-        kernel.load()
-        fw.load()
-        return True
-    except Exception:  # noqa: BLE001
-        return False
-
-
-needs_libs = pytest.mark.skipif(not _libs_ok(), reason="kernel/firmware library not built")
 
 
 def _args(**kw):
