@@ -474,7 +474,8 @@ def cmd_sweep(args):
                    point_min_per_wall_min=round(counts["simulated_s"] / sw, 3) if sw > 0 and counts["ok"] else None)
     summary["simulated_s"] = round(summary["simulated_s"], 3)
     summary["rows_in_dir"] = read_table(out, columns=["key"]).num_rows if part_files(out) else 0
-    (out / "sweep.json").write_text(json.dumps({"argv": sys.argv[1:], "summary": summary}, indent=1) + "\n")
+    options = {k: v for k, v in vars(args).items() if k not in ("func", "cmd")}
+    (out / "sweep.json").write_text(json.dumps({"options": options, "summary": summary}, indent=1) + "\n")
     if args.json:
         print(json.dumps(summary))
     else:
