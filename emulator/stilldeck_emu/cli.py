@@ -213,6 +213,18 @@ def _print_run(d, as_json):
     print("%s / %s, seed %d, plant %s, %.1f s simulated in %.1f s (realtime x%.1f)" % (
         d["scenario"], d["controller"], d["seed"], d.get("regime", "?"), d["duration_s"], d["wall_s"],
         d["realtime_factor"]))
+    pre = d.get("preroll") or {}
+    if pre.get("preroll_s"):
+        txt = "pre-roll %.1f s before t = 0 (simulated, %.1f s wall): enable %.2f s" % (
+            pre["preroll_s"], pre.get("wall_s", 0.0), pre.get("enable_s", 0.0))
+        if "homing_s" in pre:
+            txt += ", homing %.1f s (legs %.1f .. %.1f mm)" % (pre["homing_s"], pre["stroke_min_mm"],
+                                                              pre["stroke_max_mm"])
+        if "return_s" in pre:
+            txt += ", to mid-stroke %.1f s, ready %.1f s after power-up" % (pre["return_s"], pre["ready_s"])
+        if pre.get("homing_error"):
+            txt += "; HOMING FAILED: %s" % pre["homing_error"]
+        print(txt)
     print("%-10s %12s %12s %12s" % ("", "heave mm", "roll deg", "pitch deg"))
     for key, label in (("rmse", "RMSE"), ("max_abs", "max |err|"), ("uncompensated_rmse", "uncomp RMSE")):
         m = d[key]
@@ -343,9 +355,14 @@ def _add_plant(p):
 # ---- plant regime (run, compare, serve, --via-can) ------------------------------
 
 def plant_config(args):
-    """The PlantConfig the options ask for: --plant / --ideal-plant, --plant-seed."""
+    """The PlantConfig the options ask for: --plant / --ideal-plant, --plant-seed.
+    Without --plant: DEFAULT_PLANT (the non-ideal plant), except for --setpoints
+    paper, the paper's idealisation, which runs on the ideal plant (its figures
+    come from an ideal simulated plant); --plant nonideal runs it there too."""
     from .plant import DEFAULT_PLANT, PlantConfig
-    name = getattr(args, "plant", None) or DEFAULT_PLANT
+    name = getattr(args, "plant", None)
+    if name is None:
+        name = "ideal" if getattr(args, "setpoints", None) == "paper" else DEFAULT_PLANT
     seed = getattr(args, "plant_seed", None)
     return PlantConfig.preset(name, seed=seed)
 
@@ -357,7 +374,8 @@ def add_plant_regime(p):
     m.add_argument("--plant", choices=PLANT_REGIMES, default=None,
                    help="ideal: the paper comparison's plant (encoder zero = rotor zero = mid-stroke, exact current "
                    "sensing, no brakes); nonideal: rotor offset, current-sensor offsets and gains, random power-up "
-                   "stroke, index, home switch and holding brakes, drawn per leg from the seed (default %s)"
+                   "stroke, index, home switch and holding brakes, drawn per leg from the seed; the drives "
+                   "calibrate, align and home in a pre-roll before t = 0 (default %s; --setpoints paper: ideal)"
                    % DEFAULT_PLANT)
     m.add_argument("--ideal-plant", dest="plant", action="store_const", const="ideal",
                    help="same as --plant ideal")

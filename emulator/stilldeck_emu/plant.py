@@ -24,10 +24,11 @@ import numpy as np
 
 TWO_PI = 2.0 * math.pi
 
-# The plant regime used when nothing is chosen (run, compare, serve, via-can).
-# "ideal" until the firmware commissions itself (current-offset calibration,
-# rotor alignment, homing: issue 11, contracts section 1); then "nonideal".
-DEFAULT_PLANT = "ideal"
+# The plant regime used when nothing is chosen (run, compare's plain and
+# predictive columns, serve, via-can): the adversarial one, seeded (the drives
+# calibrate, align and home themselves, issue 11). "ideal" (--ideal-plant) is
+# the paper comparison's; --setpoints paper runs on it unless a plant is named.
+DEFAULT_PLANT = "nonideal"
 PLANT_REGIMES = ("ideal", "nonideal")
 
 

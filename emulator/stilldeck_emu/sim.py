@@ -44,6 +44,38 @@ from .stewart import HOME_HEIGHT_M, PlatformParams
 
 DEFAULT_VBUS_V = 310.0
 L0 = stewart.LEG_NEUTRAL_M
+# the legs' home switch edge, um of stroke (the plant's cam, stilldeck.commission)
+SWITCH_EDGE_UM = -90_000
+# homing pre-roll: the enable sequence (calibration, alignment, brake release)
+# takes 1.7 s, the return from the homes to mid-stroke runs at this mean speed
+ENABLE_S = 3.0
+RETURN_SPEED_UM_S = 20_000
+
+
+def needs_homing(pc: PlantConfig):
+    """A plant whose power-up stroke the drives cannot know (incremental
+    encoders, the leg anywhere in its travel): they home before CSP."""
+    return bool(pc.powerup_stroke or pc.powerup_strokes_mm is not None)
+
+
+def homing_preroll_s(cfg):
+    """Upper bound of the homing pre-roll from a drive configuration (its
+    homing speeds and soft limits, not the plant's truth: the drives do not
+    know where the legs stand): the enable sequence, homing 1 (fast search
+    over the whole travel, past the edge, slow approach, up to 1.5 turns to
+    the index), homing 2 (with the home offset learnt from homing 1: from
+    the index back over the edge and again), the return to mid-stroke; 1 s
+    margin per phase. Seconds."""
+    vf, vs, acc = cfg.home_speed_fast_um_s, cfg.home_speed_slow_um_s, cfg.home_accel_um_s2
+    turn = cfg.screw_lead_um * 1000.0 / cfg.reduction_x1000
+    margin = turn / 2 + vs * vs / (2.0 * acc) + 500.0
+    ramps = 4.0 * vf / acc
+    travel = cfg.stroke_max_um - cfg.stroke_min_um
+    approach = (2 * margin + 1.5 * turn) / vs
+    home1 = travel / vf + margin / vf + approach + ramps + 1.0
+    home2 = (1.5 * turn + margin) / vf + approach + ramps + 1.0
+    back = -SWITCH_EDGE_UM / RETURN_SPEED_UM_S + 1.0
+    return ENABLE_S + home1 + home2 + back
 
 
 def _smoothstep(x):
@@ -82,8 +114,11 @@ class DirectSetpoints:
     then disable and brake), as the drives and the CAN master do."""
 
     # with brakes the plant runs before t = 0 and the drives' enable sequence
-    # (calibration, alignment, brake release) runs on it in this pre-roll
-    preroll_s = 3.0
+    # (calibration, alignment, brake release) runs on it in this pre-roll; on a
+    # plant whose power-up stroke is unknown the drives home there too and the
+    # pre-roll is the homing bound (Simulation._home_live, homing_preroll_s)
+    preroll_s = ENABLE_S
+    homes_drives = True
 
     def __init__(self, control_hz=200.0, lookahead_s=None, ramp_s=1.0, seed=0, feedforward=True,
                  envelope_policy="saturate", envelope=None):
@@ -219,6 +254,8 @@ class PaperSetpoints:
     the paper does not have)."""
 
     BLOCK = 500
+    preroll_s = ENABLE_S          # as DirectSetpoints: enable (and homing) before t = 0
+    homes_drives = True
 
     def __init__(self, rate_hz=1000.0, ramp_s=1.0):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -380,6 +417,7 @@ class RunResult:
     range_errors: int
     voltage_use_max: float | None = None   # peak |v| / voltage limit (PaperSetpoints only)
     regime: str = "ideal"            # the plant regime's label (PlantConfig.label())
+    preroll: dict = field(default_factory=dict)   # Simulation.preroll: what ran before t = 0
 
     def window(self):
         return self.t >= self.metric_start_s - 1e-9
@@ -407,6 +445,7 @@ class RunResult:
         d["range_errors"] = int(self.range_errors)
         if self.voltage_use_max is not None:
             d["voltage_use_max"] = round(float(self.voltage_use_max), 4)
+        d["preroll"] = dict(self.preroll)
         return d
 
 
@@ -572,6 +611,11 @@ class Simulation:
                 cfg.brake_fitted = 1
             if self.cfg.plant.elec_offset:
                 cfg.encoder_absolute = 0
+            # the leg stood anywhere at power-up (incremental encoder): home on the
+            # switch + index (0x6098 = 5); the pre-roll homes every leg (_home_live)
+            if needs_homing(self.cfg.plant):
+                cfg.home_method = 5
+                cfg.home_offset_um = SWITCH_EDGE_UM
             cfg.screw_lead_um = int(round(self.cfg.screw.lead_m * 1e6))
             cfg.reduction_x1000 = int(round(self.cfg.screw.ratio * 1000))
             if self.cfg.encoder_cpr:
@@ -645,7 +689,11 @@ class Simulation:
             if rc != lib.SD_OK:
                 raise RuntimeError("drive enable failed (%d), faults 0x%x" % (rc, lib.sd_drive_faults(d)))
         if self.physics_in_preroll and self.state.t_s < -1e-9:
-            return self._enable_live(drives)
+            t_en = self._enable_live(drives)
+            self.preroll["enable_s"] = round(t_en, 3)
+            if self.homes_in_preroll:
+                self._home_live(drives)
+            return t_en
         inputs = self.frozen_inputs()
         idx = [self.drives.index(d) for d in drives]
         try:
@@ -676,6 +724,113 @@ class Simulation:
                                    % (",".join(map(str, legs)), -t0))
             self.advance_plant(self.state.t_s + step)
 
+    def _advance_watching(self, t_end, limits):
+        """advance_plant to t_end and note the legs' extreme strokes (m) in limits."""
+        self.advance_plant(t_end)
+        st = self.state
+        for i in range(6):
+            x = st.leg_m[i] - L0
+            limits[0] = min(limits[0], x)
+            limits[1] = max(limits[1], x)
+
+    def _home_live(self, drives):
+        """Home every leg together on the running plant (CiA 402 homing, the
+        drives' method 0x6098, 5: switch + index), slowly, retracting, as a
+        real platform does: homing 1 finds the home index and learns its
+        distance from the switch edge; the home offset 0x607C = edge + that
+        distance puts position 0 at mid-stroke; homing 2 applies it (and
+        checks the index comes back at the same count). Then all legs move
+        together to mid-stroke in CSP (smoothstep, mean RETURN_SPEED_UM_S) and
+        hold there until t = 0. The kernel stops the run with PlantError if
+        the platform leaves its valid configurations; a leg that reaches its
+        end stop (beyond the soft limit) is a RuntimeError. A drive that faults
+        (homing error, cm_error) stops homing for all (the others halt and
+        hold) and the run reports the fault. Fills self.preroll."""
+        ffi, lib = self.fw
+        sig = ffi.new("sd_signals_t *")
+        step = 0.01
+        t0 = self.state.t_s
+        lim = [math.inf, -math.inf]
+        pre = self.preroll
+
+        def signals(d):
+            lib.sd_drive_signals(d, sig)
+            return sig
+
+        def faulted():
+            return [self.drives.index(d) + 1 for d in drives if signals(d).faults]
+
+        def home_all(what):
+            for d in drives:
+                if lib.sd_drive_set_mode(d, lib.SD_MODE_HOMING) != lib.SD_OK or lib.sd_drive_home_start(d) != lib.SD_OK:
+                    raise RuntimeError("leg %d: homing would not start (faults 0x%x)"
+                                       % (self.drives.index(d) + 1, lib.sd_drive_faults(d)))
+            while True:
+                bad = faulted()
+                if bad:
+                    for d in drives:
+                        lib.sd_drive_home_halt(d)
+                    pre["homing_error"] = "%s: leg(s) %s faulted (cm_error %s)" % (
+                        what, ",".join(map(str, bad)), [int(signals(self.drives[n - 1]).cm_error) for n in bad])
+                    return None
+                if all(signals(d).home_state == lib.SD_HOME_DONE for d in drives):
+                    return [(int(signals(d).home_index_count), int(sig.home_dist_um)) for d in drives]
+                if self.state.t_s >= -step + 1e-9:
+                    raise RuntimeError("%s not finished at the end of the %.1f s pre-roll" % (what, -self._t_pre))
+                self._advance_watching(self.state.t_s + step, lim)
+
+        first = home_all("homing 1")
+        if first is not None:
+            c = ffi.new("sd_drive_config_t *")
+            for d, (_, dist) in zip(drives, first):
+                lib.sd_drive_get_config(d, c)
+                c.home_offset_um = SWITCH_EDGE_UM + dist
+                if lib.sd_drive_configure(d, c) != lib.SD_OK:
+                    raise RuntimeError("leg %d: home offset not accepted" % (self.drives.index(d) + 1))
+            second = home_all("homing 2")
+        pre["homing_s"] = round(self.state.t_s - t0, 3)
+        if first is not None and second is not None:
+            pre["home_count_repeat"] = [((b - a + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
+                                        for (a, _), (b, _) in zip(first, second)]
+            pre["home_offset_um"] = [SWITCH_EDGE_UM + dist for _, dist in first]
+            t1 = self.state.t_s
+            self._return_to_mid(drives, lim)
+            pre["return_s"] = round(self.state.t_s - t1, 3)
+        pre["ready_s"] = round(self.state.t_s + self._t_pre, 3)     # from power-up to the legs at mid-stroke
+        pre["stroke_min_mm"] = round(lim[0] * 1e3, 2)
+        pre["stroke_max_mm"] = round(lim[1] * 1e3, 2)
+        lo, hi = stewart.LEG_MIN_M - L0, stewart.LEG_MAX_M - L0
+        if lim[0] <= lo or lim[1] >= hi:
+            raise RuntimeError("homing: a leg reached its end stop (strokes %.1f .. %.1f mm, stops at %.0f / %.0f mm)"
+                               % (lim[0] * 1e3, lim[1] * 1e3, lo * 1e3, hi * 1e3))
+
+    def _return_to_mid(self, drives, lim):
+        """From the homes to mid-stroke, every leg in CSP along one smoothstep
+        of the same duration (the top rises level with the deck)."""
+        ffi, lib = self.fw
+        sig = ffi.new("sd_signals_t *")
+        start = []
+        for d in drives:
+            lib.sd_drive_set_mode(d, lib.SD_MODE_POSITION)
+            lib.sd_drive_signals(d, sig)
+            start.append(int(sig.pos_act_um))
+        dur = max(max(abs(x) for x in start) / RETURN_SPEED_UM_S, 0.1)
+        period = 1.0 / self.cfg.control_hz
+        interp = int(round(period * 1e6))
+        t0 = self.state.t_s
+        n = int(math.ceil(dur / period))
+        if t0 + (n + 1) * period > 1e-9:
+            raise RuntimeError("the return to mid-stroke does not fit in the pre-roll")
+        for k in range(1, n + 1):
+            x = k * period / dur
+            w, w_dot = _smoothstep(x), 6.0 * min(x, 1.0) * (1.0 - min(x, 1.0)) / dur
+            for d, p0 in zip(drives, start):
+                rc = lib.sd_drive_set_position_um(d, int(round(p0 * (1.0 - w))), int(round(-p0 * w_dot)), interp)
+                if rc != lib.SD_OK and not lib.sd_drive_faults(d):
+                    raise RuntimeError("leg %d: the return to mid-stroke was refused (%d)"
+                                       % (self.drives.index(d) + 1, rc))
+            self._advance_watching(t0 + k * period, lim)
+
     # -- kernel set-up ---------------------------------------------------------
     def _init_kernel(self):
         hffi, hlib = self.hil
@@ -684,6 +839,11 @@ class Simulation:
         self.regime = pc.label()
         self.brake_source = resolve_brake_source(pc, self.fw[0])
         self.physics_in_preroll = bool(pc.brakes)    # brakes hold the platform before t = 0
+        # the drives home in the pre-roll (a source that enables them by direct
+        # call, sim.enable_drives; a CAN master homes over the bus itself)
+        self.homes_in_preroll = (self.physics_in_preroll and needs_homing(pc)
+                                 and getattr(self.setpoint_source, "homes_drives", False))
+        self.preroll = {}            # what the pre-roll did (run summary): lengths in s, strokes
         self._pflags = plant_flags(hlib, pc, self.brake_source)
         self._scales = dict(i_fullscale_a=cfg0.i_fullscale_ma / 1000.0,
                             vbus_fullscale_v=cfg0.vbus_fullscale_mv / 1000.0, encoder_cpr=cfg0.encoder_cpr)
@@ -993,11 +1153,17 @@ class Simulation:
 
         # the plant powers up at t = 0, or before a pre-roll (CanLoop.start runs
         # the CANopen set-up there; with brakes the physics runs, the brakes hold)
-        preroll = float(getattr(self.setpoint_source, "preroll_s", 0.0) or 0.0) if self.physics_in_preroll else 0.0
+        preroll = self._preroll_length()
+        self._t_pre = preroll
+        if preroll:
+            self.preroll["preroll_s"] = round(preroll, 3)
+        wall_pre = time.perf_counter()
         self.start_kernel(-preroll)
         self.setpoint_source.start(self)
         if self.state.t_s < -1e-9:
             self.advance_plant(0.0)
+        if preroll:
+            self.preroll["wall_s"] = round(time.perf_counter() - wall_pre, 3)
 
         rows_per_chunk = nchunk // log_div
         log = hffi.new("hil_log_row_t[]", rows_per_chunk)
@@ -1059,6 +1225,17 @@ class Simulation:
         self.setpoint_wall_s = setpoint_s
         return self._result(all_log, t_ctl, gains, duration_s, wall, metric_start)
 
+    def _preroll_length(self):
+        """Simulated time before t = 0 (the plant runs there when it has brakes):
+        the setpoint source's, or the homing bound (homing_preroll_s) of the
+        slowest drive where the drives home in it."""
+        if not self.physics_in_preroll:
+            return 0.0
+        p = float(getattr(self.setpoint_source, "preroll_s", 0.0) or 0.0)
+        if self.homes_in_preroll:
+            p = max(p, max(homing_preroll_s(c) for c in self.drive_configs))
+        return p
+
     def _result(self, all_log, t_ctl, gains, duration_s, wall, metric_start):
         ffi, lib = self.fw
         t = all_log[:, 0]
@@ -1077,4 +1254,5 @@ class Simulation:
                          legs_mm=all_log[:, 7:13] * 1e3, t_ctl=t_ctl, gains=gains, deck=deck,
                          wave=d.wave_elevation_m, metric_start_s=metric_start, faults=faults,
                          range_errors=getattr(self.setpoint_source, "range_errors", 0), regime=self.regime,
-                         voltage_use_max=getattr(self.setpoint_source, "voltage_use_max", None))
+                         voltage_use_max=getattr(self.setpoint_source, "voltage_use_max", None),
+                         preroll=dict(self.preroll))
