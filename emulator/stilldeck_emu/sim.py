@@ -779,6 +779,10 @@ class Simulation:
                     raise RuntimeError("%s not finished at the end of the %.1f s pre-roll" % (what, -self._t_pre))
                 self._advance_watching(self.state.t_s + step, lim)
 
+        bad = faulted()
+        if bad:                   # a drive faulted while enabling: no motion, the run reports it
+            pre["homing_error"] = "not homed: leg(s) %s faulted in the enable sequence" % ",".join(map(str, bad))
+            return
         first = home_all("homing 1")
         if first is not None:
             c = ffi.new("sd_drive_config_t *")

@@ -189,7 +189,7 @@ class CanLoop:
     def __init__(self, scenario, *, seed=0, bitrate=1_000_000, cycle_ms=DEFAULT_CYCLE_MS, chunk_s=DEFAULT_CHUNK_S,
                  ramp_s=1.0, lead_ms=None, node_ids=(1, 2, 3, 4, 5, 6), fw=None, master_kw=None,
                  preroll_s=PREROLL_S, realtime=False, loss=0.0, errors=0.0, engine=None, commission=None,
-                 raise_on_fault=True, mru_in_preroll=False):
+                 raise_on_fault=True, mru_in_preroll=False, home=None):
         from . import fw as fwmod
         from stilldeck.master import CompensationMaster, EstimatorAdapter
         self.fw = fw or fwmod.load()
@@ -202,8 +202,13 @@ class CanLoop:
         self.commission_budget_s = 0.0 if commission is None else float(self.commission_kw.pop("budget_s", 300.0))
         self.commission_results = None
         self.commission_s = None
+        # homing (stilldeck.commission.home_all: every leg together, then to
+        # mid-stroke) before the CANopen set-up: home_all keywords plus budget_s
+        self.home_kw = None if home is None else dict(home)
+        self.home_budget_s = 0.0 if home is None else float(self.home_kw.pop("budget_s", 120.0))
+        self.home_results = None
         self.setup_s = preroll_s
-        self.preroll_s = preroll_s + self.commission_budget_s
+        self.preroll_s = preroll_s + self.commission_budget_s + self.home_budget_s
         # engine: "fast" (C, the default) or "reference" (canbus.CanBus): bit-identical runs
         self.bus = make_bus(bitrate, "realtime" if realtime else "lockstep", engine=engine, seed=seed,
                             load_window_s=0.1)
@@ -329,6 +334,8 @@ class CanLoop:
         self.mru.deck = sim.true_deck_block      # the MRU measures the deck the plant moves on
         if self.commission_kw is not None:
             self._commission(sim)
+        elif self.home_kw is not None:
+            self._home(sim)
         n = int(round(self.setup_s / self.chunk_s))
         hold = int(round(self.chunk_s * sim.cfg.current_hz))
         for k in range(n):
@@ -367,11 +374,34 @@ class CanLoop:
         if link.t > -self.setup_s + 1e-9:
             raise RuntimeError(f"commissioning took {self.commission_s:.1f} s, more than its "
                                f"{self.commission_budget_s:g} s budget")
+        self._idle_until_setup(link)
+
+    def _idle_until_setup(self, link):
         idle = -self.setup_s - link.t          # brakes holding, drives off: 10 ms chunks
         link.chunk_s = 0.01
         link.sleep(idle - idle % 0.01)
         link.chunk_s = self.chunk_s
         link.sleep(-self.setup_s - link.t)
+
+    def _home(self, sim):
+        """Home every drive together from the plant's power-up (-preroll_s) by
+        SDO (stilldeck.commission.home_all), legs to mid-stroke, brakes closed;
+        then wait until the CANopen set-up at -setup_s."""
+        from stilldeck.commission import home_all
+        from .lockstep_sdo import LockstepSdo
+        link = LockstepSdo(self.bus, self.nodes, sim, -self.preroll_s, chunk_s=self.chunk_s)
+        try:
+            self.home_results = home_all(link, self.nodes.node_ids, **self.home_kw)
+        except Exception as e:
+            raise RuntimeError(f"homing over CAN: {e}") from None
+        if link.t > -self.setup_s + 1e-9:
+            raise RuntimeError(f"homing took {self.home_results['duration_s']:.1f} s, more than its "
+                               f"{self.home_budget_s:g} s budget")
+        sim.preroll.update({"homing_over_can_s": self.home_results["duration_s"],
+                            "home_count_repeat": [r["home_count_repeat"] for r in self.home_results["nodes"]],
+                            "home_offset_um": [r["home_offset_um"] for r in self.home_results["nodes"]],
+                            "position_um": [r["position_um"] for r in self.home_results["nodes"]]})
+        self._idle_until_setup(link)
 
     # -- results -----------------------------------------------------------------------
     def latency(self):
@@ -421,13 +451,25 @@ def run(scenario, controller="pid", *, seed=0, duration_s=10.0, sim_config=None,
         feedforward=True, envelope_policy="saturate", engine=None):
     """One lockstep run over CAN; returns (RunResult, summary dict). engine: the
     CAN bus, "fast" (default) or "reference" (canbus.make_bus)."""
-    from .sim import SimConfig, Simulation
+    from .sim import SimConfig, Simulation, homing_preroll_s, needs_homing
     cfg = sim_config or SimConfig()
     cfg.chunk_s = chunk_s
+    home = None
+    if needs_homing(cfg.plant) and cfg.plant.brakes:
+        # the legs stood anywhere at power-up: the drives home together over the
+        # bus (stilldeck.commission.home_all) before the master's set-up; the
+        # budget is the direct path's homing bound from the drive configuration
+        from . import fw as fwmod
+        fw = fw or fwmod.load()
+        c = fw[0].new("sd_drive_config_t *")
+        fw[1].sd_drive_default_config(c)
+        for k, v in cfg.config_overrides.items():
+            setattr(c, k, v)
+        home = {"budget_s": homing_preroll_s(c) + 5.0}
     loop = CanLoop(scenario, seed=seed, bitrate=bitrate, cycle_ms=cycle_ms, chunk_s=chunk_s, ramp_s=cfg.ramp_s,
                    lead_ms=lead_ms, fw=fw, loss=loss, errors=errors,
                    master_kw={"feedforward": feedforward, "envelope_policy": envelope_policy},
-                   engine=engine)
+                   engine=engine, home=home)
     sim = Simulation(scenario, controller, seed=seed, config=cfg, drive_factory=loop.nodes.drive_factory,
                      setpoint_source=loop, fw=loop.fw)
     res = sim.run(duration_s, progress=progress)

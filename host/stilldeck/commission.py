@@ -290,6 +290,118 @@ def _count_diff(a, b):
     return d - (1 << 32) if d >= 1 << 31 else d
 
 
+RETURN_SPEED_UM_S = 20_000            # home_all: mean speed of the move to mid-stroke (the slowest leg's)
+
+
+def home_all(link, nodes, *, switch_edge_um=SWITCH_EDGE_UM, return_speed_um_s=RETURN_SPEED_UM_S,
+             enable_timeout_s=10.0, log=None) -> dict:
+    """Home the drives ``nodes`` together, as a platform homes (every leg at
+    once, slowly, retracting onto its home switch; one drive at a time is what
+    ``commission`` does, for the offsets): CiA 402 homing (0x6060 = 6) with each
+    drive's method 0x6098; for the switch methods the home offset 0x607C =
+    switch edge + the learnt edge-to-index distance (0x2014:2), applied by a
+    second homing (which also checks the index comes back at its count); then
+    every leg to mid-stroke in profile position (0x6060 = 1, 0x6081 per leg so
+    they all arrive together); then Shutdown (brakes closed, power off) and
+    CSP (0x6060 = 8) selected. A drive that faults or does not finish: quick
+    stop on every node, StepFailed naming it. Returns a dict (per node: method,
+    home offset, home count repeat, position; the duration)."""
+    log = log or (lambda msg: None)
+    c = Commissioner(link, home_offset="auto", switch_edge_um=switch_edge_um, enable_timeout_s=enable_timeout_s)
+    t0 = link.now()
+    out = {n: {"node": n, "home_method": None, "home_offset_um": None, "home_count": None,
+               "home_count_repeat": None, "position_um": None} for n in nodes}
+    moved = []
+
+    def wait_all(done, timeout_s, step):
+        for n in nodes:
+            c._wait(n, done, timeout_s - (link.now() - t_step), step)
+
+    def home(step):
+        for n in nodes:
+            c._cw(n, cia402.CW_ENABLE_OPERATION)
+        for n in nodes:
+            c._cw(n, cia402.CW_ENABLE_OPERATION | 0x10)
+        fast = min(max(1, link.read(n, 0x6099, 1, "<I")) for n in nodes)
+        slow = min(max(1, link.read(n, 0x6099, 2, "<I")) for n in nodes)
+        timeout = 2 * (220_000 / fast + 60_000 / slow) + 5.0
+        for n in nodes:
+            sw = c._wait(n, lambda s: bool(s & 0x2000) or (s & 0x1400) == 0x1400, timeout - (link.now() - t_h),
+                         step)
+            if sw & 0x2000:
+                raise c._fault(n, step)
+        counts = {n: link.read(n, 0x2014, 3, "<I") for n in nodes}
+        for n in nodes:
+            c._cw(n, cia402.CW_ENABLE_OPERATION)
+        return counts
+
+    try:
+        for n in nodes:
+            state = cia402.state_of(c._sw(n))
+            if state not in ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON"):
+                raise StepFailed(f"node {n} is {state}: switch it off (or reset its fault) before homing "
+                                 f"(`stilldeck state {n} ready`, `stilldeck faults -n {n} --reset`)")
+        for n in nodes:
+            link.write(n, 0x6060, 0, "<b", 6)
+            out[n]["home_method"] = link.read(n, 0x6098, 0, "<b")
+        moved = list(nodes)
+        for n in nodes:
+            for cw in cia402.plan(cia402.state_of(c._sw(n)), "OPERATION ENABLED"):
+                c._cw(n, cw)
+        t_step = link.now()
+        wait_all(lambda s: cia402.state_of(s) == "OPERATION ENABLED", enable_timeout_s,
+                 "enable (current-sensor calibration, rotor alignment, brake release)")
+        log(f"nodes {list(nodes)} enabled; homing together")
+        t_h = link.now()
+        first = home("homing")
+        again = False
+        for n in nodes:
+            want = c._wanted_offset(n, out[n]["home_method"])
+            if want is not None and want != link.read(n, 0x607C, 0, "<i"):
+                link.write(n, 0x607C, 0, "<i", want)
+                again = True
+        if again:
+            t_h = link.now()
+            second = home("homing with the home offset")
+            for n in nodes:
+                out[n]["home_count_repeat"] = _count_diff(second[n], first[n])
+            first = second
+        pos = {}
+        for n in nodes:
+            out[n]["home_count"] = first[n]
+            out[n]["home_offset_um"] = link.read(n, 0x607C, 0, "<i")
+            pos[n] = link.read(n, 0x6064, 0, "<i")
+        # every leg to mid-stroke, all arriving together (profile position, straight lines)
+        span = max(abs(p) for p in pos.values())
+        if span > 0:
+            dur = span / return_speed_um_s
+            for n in nodes:
+                link.write(n, 0x6060, 0, "<b", 1)
+                link.write(n, 0x6081, 0, "<I", max(1, int(round(abs(pos[n]) / dur))))
+                link.write(n, 0x607A, 0, "<i", 0)
+            for n in nodes:
+                c._cw(n, cia402.CW_ENABLE_OPERATION | 0x10)
+            t_step = link.now()
+            wait_all(lambda s: bool(s & 0x0400) and not s & 0x2000, dur + 5.0, "move to mid-stroke")
+            for n in nodes:
+                c._cw(n, cia402.CW_ENABLE_OPERATION)
+        for n in nodes:
+            out[n]["position_um"] = link.read(n, 0x6064, 0, "<i")
+            c._cw(n, cia402.CW_SHUTDOWN)
+        t_step = link.now()
+        wait_all(lambda s: cia402.state_of(s) == "READY TO SWITCH ON", 2.0, "switch off")
+        for n in nodes:
+            c._wait_power_off(n, 1.0)
+            link.write(n, 0x6060, 0, "<b", 8)
+        moved = []
+        log(f"nodes {list(nodes)} homed and at mid-stroke, brakes closed")
+    except BaseException:
+        for n in moved:
+            c._stop(n)
+        raise
+    return {"nodes": list(out.values()), "duration_s": round(link.now() - t0, 3)}
+
+
 def commission_all(link, nodes, **kw):
     """Commission ``nodes`` in turn; returns (results, first error or None).
     A failed drive does not stop the others (each is commissioned alone, the

@@ -78,10 +78,18 @@ def test_run_json_keys_and_out(tmp_path):
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert set(d) == {"scenario", "controller", "seed", "regime", "duration_s", "wall_s", "realtime_factor",
-                      "rmse", "max_abs", "uncompensated_rmse", "faults", "range_errors", "envelope"}
+                      "rmse", "max_abs", "uncompensated_rmse", "faults", "range_errors", "envelope", "preroll"}
     assert d["envelope"]["policy"] == "saturate" and d["envelope"]["hard_clips"] == 0
     from stilldeck_emu.plant import DEFAULT_PLANT
-    assert d["regime"] == DEFAULT_PLANT
+    assert d["regime"] == DEFAULT_PLANT == "nonideal"
+    # the default plant: the legs stood anywhere at power-up; they homed together in the
+    # pre-roll (two homings, the index at the same count), clear of the end stops (-100 mm),
+    # and stood at mid-stroke before t = 0
+    pre = d["preroll"]
+    assert not pre.get("homing_error") and pre["homing_s"] > 5 and pre["return_s"] > 1, pre
+    assert all(abs(c) <= 1 for c in pre["home_count_repeat"]), pre
+    assert all(-91_000 < o < -83_000 for o in pre["home_offset_um"]), pre
+    assert -100 < pre["stroke_min_mm"] < -90 and pre["ready_s"] < pre["preroll_s"], pre
     assert d["faults"] == [0] * 6 and d["range_errors"] == 0
     for k in ("rmse", "max_abs", "uncompensated_rmse"):
         assert set(d[k]) == {"heave_mm", "roll_deg", "pitch_deg"}
@@ -115,7 +123,7 @@ def test_compare_writes_results(tmp_path):
 @needs_libs
 def test_compare_prints_no_paper_figures_beside_other_regimes(tmp_path):
     p = _run("compare", "--duration", "1", "--setpoints", "plain", "--controllers", "pid,bppid", "--no-write",
-             timeout=300)
+             "--ideal-plant", timeout=300)
     assert p.returncode == 0, p.stderr
     assert "paper" not in p.stdout.split("plain setpoints:")[1] and "ratio vs PID" in p.stdout
 
@@ -154,12 +162,12 @@ def test_plant_regime_options_label_the_result():
     p = _run("run", "--scenario", "regular", "--controller", "pid", "--duration", "0.5", "--ideal-plant", "--json")
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["regime"] == "ideal"
-    # on the non-ideal plant the run ends normally (calibration and alignment in the pre-roll)
-    # or in a drive fault / an invalid pose: either way the output names the plant
+    # on the non-ideal plant (another plant seed) the drives calibrate, align and home in the
+    # pre-roll and the run ends normally; the output names the plant and the pre-roll
     p = _run("run", "--scenario", "regular", "--controller", "pid", "--duration", "0.5", "--plant", "nonideal",
              "--plant-seed", "7")
-    assert p.returncode in (0, 1) and "Traceback" not in p.stderr
-    assert "plant nonideal" in p.stdout or "(plant nonideal)" in p.stderr
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert "plant nonideal" in p.stdout and "homing" in p.stdout and "HOMING FAILED" not in p.stdout
     p = _run("serve", "--help")
     assert p.returncode == 0 and "--ideal-plant" in p.stdout and "--plant-seed" in p.stdout
 

@@ -102,11 +102,14 @@ def test_drawn_values_lie_in_their_ranges_and_follow_the_seed(libs):
     c = Simulation(Deck(), "pid", seed=0, setpoint_source=Off(),
                    config=again.__class__(plant=PlantConfig.preset("nonideal", current_sensor=False))).truth
     assert np.array_equal(c.elec_offset_counts, truths[0].elec_offset_counts) and not np.any(c.adc_offset_counts)
+    # the default plant is the non-ideal one (the values drawn from the run's seed)
+    d = Simulation(Deck(), "pid", seed=0, setpoint_source=Off())
+    assert d.regime == plant.DEFAULT_PLANT == "nonideal"
+    assert np.array_equal(d.truth.elec_offset_counts, truths[0].elec_offset_counts)
     # the ideal plant: nothing drawn
-    i = Simulation(Deck(), "pid", seed=0, setpoint_source=Off()).truth
-    assert Simulation(Deck(), "pid", seed=0, setpoint_source=Off()).regime == plant.DEFAULT_PLANT
-    if plant.DEFAULT_PLANT == "ideal":
-        assert not np.any(i.elec_offset_counts) and not np.any(i.powerup_stroke_m) and not np.any(i.adc_gain_err)
+    i = Simulation(Deck(), "pid", seed=0, setpoint_source=Off(),
+                   config=again.__class__(plant=PlantConfig.preset("ideal"))).truth
+    assert not np.any(i.elec_offset_counts) and not np.any(i.powerup_stroke_m) and not np.any(i.adc_gain_err)
 
 
 # ---- encoder, index, home switch ------------------------------------------------------
