@@ -23,7 +23,7 @@ from .busio import INTERFACES
 from .cmd_bus import NMT_COMMANDS, cmd_nmt, cmd_scan, cmd_sdo, cmd_version
 from .cmd_drive import cmd_mode, cmd_state, fault_detail, fault_names, fault_text, mode_arg, statusword
 from .cmd_monitor import cmd_monitor
-from .commission import cmd_commission, home_offset_arg
+from .commission import ConnLink, check_homed, cmd_commission, cmd_home, home_offset_arg
 from .params import cmd_params_load, cmd_params_save
 from .cmd_motion import cmd_move, cmd_tune
 from .cmd_record import LOG_SUFFIXES, channel_name, cmd_log, cmd_plot
@@ -102,6 +102,7 @@ def cmd_compensate(args, conn):
             listen_s=args.listen_ms * 1e-3)
     except ValueError as e:
         raise BadArgument(str(e)) from None
+    check_homed(ConnLink(conn), args.nodes)        # never home legs unannounced: refuse (stilldeck home)
     stats = run_master(master, conn.bus(), max_s=args.max_s)
     env = stats.get("envelope") or {}
     if env.get("saturated_cycles"):
@@ -308,6 +309,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--enable-timeout", type=positive(), default=10.0,
                    help="seconds for the enable sequence incl. the alignment (default 10)")
     s.set_defaults(func=cmd_commission)
+
+    s = sub.add_parser("home", parents=[common], help="home every drive together, then to mid-stroke",
+                       description="All drives at once, by SDO, as a platform homes: enable, CiA 402 homing "
+                       "(0x6060 = 6, each drive's 0x6098; switch methods: home offset 0x607C = switch edge + the "
+                       "learnt index distance, applied by a second homing), every leg to mid-stroke in profile "
+                       "position (all arriving together), then switched off (brakes closed). The legs retract onto "
+                       "their home switches (90 mm below mid-stroke). A drive that fails is stopped and braked, "
+                       "every other one too (docs/commissioning.md).")
+    s.add_argument("-n", "--nodes", type=parse_nodes, default=list(range(1, 7)), help="drives (default 1-6)")
+    s.add_argument("--switch-edge-mm", type=argtypes.mm(-100, 100), default=-90.0,
+                   help="stroke of the home switch's edge (default -90)")
+    s.add_argument("--return-speed-mm-s", type=positive(), default=20.0,
+                   help="mean speed of the move to mid-stroke, mm/s (default 20)")
+    s.add_argument("--enable-timeout", type=positive(), default=10.0,
+                   help="seconds for the enable sequence incl. the alignment (default 10)")
+    s.set_defaults(func=cmd_home)
 
     s = sub.add_parser("params", parents=[common], help="save / load the drives' configurable objects (DCF or JSON)")
     psub = s.add_subparsers(dest="action", metavar="ACTION")

@@ -417,6 +417,44 @@ def commission_all(link, nodes, **kw):
     return results, first
 
 
+def check_homed(link, nodes):
+    """Refuse to compensate with a drive whose position is not referenced
+    (0x2014:1 = 0: an incremental encoder after power-up, not homed yet): the
+    compensation command never moves legs onto their home switches unannounced.
+    Drives that do not answer are left to the master (it reports them)."""
+    bad = []
+    for n in nodes:
+        try:
+            if not link.read(n, 0x2014, 1, "<B"):
+                bad.append(n)
+        except (SdoAbort, NoNode):
+            continue
+    if bad:
+        ns = ",".join(map(str, bad))
+        raise StepFailed(f"node(s) {ns} not homed (0x2014:1 = 0: the position is not referenced since power-up); "
+                         f"home first: `stilldeck home -n {ns}` (every leg together onto its home switch, 90 mm "
+                         f"retracted, then to mid-stroke) or `stilldeck commission -n {ns}`",
+                         NodeFault.exit_code, NodeFault.kind)
+
+
+def cmd_home(args, conn):
+    import sys
+
+    from .output import emit
+
+    def log(msg):
+        if not args.json:
+            print(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+    out = home_all(ConnLink(conn), args.nodes, switch_edge_um=int(round(args.switch_edge_mm * 1000)),
+                   return_speed_um_s=int(round(args.return_speed_mm_s * 1000)),
+                   enable_timeout_s=args.enable_timeout, log=log)
+    emit(args, out, "\n".join(
+        f"node {r['node']}: homed (method {r['home_method']}, offset {r['home_offset_um']} um"
+        + (f", index repeat {r['home_count_repeat']:+d}" if r["home_count_repeat"] is not None else "")
+        + f"), at {r['position_um']} um, brake closed" for r in out["nodes"]))
+
+
 # ---- the command -------------------------------------------------------------------
 
 def home_offset_arg(text):

@@ -78,9 +78,13 @@ class Served:
     when node ``nodes[0]`` answers an SDO (not after a fixed sleep: the
     machine may be loaded). ``duration`` is a backstop only: stop() ends it."""
 
-    def __init__(self, nodes="1", scenario="irregular", duration=1800, home=HOME, extra=()):
+    def __init__(self, nodes="1", scenario="irregular", duration=1800, home=HOME, extra=(), plant="ideal"):
+        # plant: the host tool's tests drive legs that need no homing (ideal plant, pinned);
+        # plant=None serves the default (non-ideal) plant; "--plant" in extra wins
         self.port = free_port()
         self.home = home
+        if plant and "--plant" not in extra:
+            extra = ("--plant", plant, *extra)
         self.proc = subprocess.Popen(
             [PY, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port", str(self.port),
              "--nodes", nodes, "--duration", str(duration), "--quiet", "--scenario", scenario, *extra],

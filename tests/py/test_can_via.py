@@ -13,6 +13,8 @@ import time
 import numpy as np
 import pytest
 
+from stilldeck_emu.plant import PlantConfig
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PY = sys.executable
 
@@ -31,8 +33,16 @@ pytestmark = [pytest.mark.timeout(180),
               pytest.mark.skipif(not _fw_ready(), reason="firmware host library with the CANopen node not built")]
 
 
+def _ideal():
+    """The ideal plant (no homing pre-roll): for the tests about the bus and the master."""
+    from stilldeck_emu.sim import SimConfig
+    return SimConfig(plant=PlantConfig.preset("ideal"))
+
+
 @pytest.fixture(scope="module")
 def regular_runs():
+    """Direct and over CAN on the default (non-ideal) plant: the drives home in
+    the pre-roll, by direct call and over the bus (stilldeck.commission.home_all)."""
     from stilldeck_emu import scenarios, via_can
     from stilldeck_emu.sim import Simulation
     scen = scenarios.make_scenario("regular")
@@ -62,7 +72,8 @@ def test_bus_budget_and_latency(regular_runs):
 
 def test_cli_run_via_can_json():
     p = subprocess.run([PY, "-m", "stilldeck_emu.cli", "run", "--scenario", "irregular", "--controller", "bppid",
-                        "--duration", "2", "--via-can", "--json"], capture_output=True, text=True, timeout=150,
+                        "--duration", "2", "--via-can", "--json", "--ideal-plant"], capture_output=True, text=True,
+                       timeout=150,
                        cwd=ROOT)
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
@@ -86,7 +97,7 @@ def _lockstep_with_event(action, t_event=1.0):
     from stilldeck_emu.sim import Simulation, SimConfig
     scen = scenarios.make_scenario("regular")
     loop = via_can.CanLoop(scen, chunk_s=0.001)
-    cfg = SimConfig()
+    cfg = SimConfig(plant=PlantConfig.preset("ideal"))     # about the bus, not the plant
     cfg.chunk_s = 0.001
 
     class Breaker:
@@ -112,10 +123,15 @@ def test_drive_lost_from_bus_stops_with_a_clear_error():
     assert loop.master.state == "fault"
 
 
+@pytest.mark.timeout(400)
 def test_realtime_serve_and_compensate_hold_the_platform_still():
+    """serve's default plant (non-ideal: the legs anywhere at power-up): compensate
+    refuses drives that are not homed, naming `stilldeck home`; `stilldeck home`
+    homes the six legs together and brings them to mid-stroke; then compensate
+    holds the platform still."""
     port = 45000 + random.randrange(3000)
     serve = subprocess.Popen([PY, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port", str(port),
-                              "--duration", "30", "--scenario", "regular"],
+                              "--duration", "200", "--scenario", "regular"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         # the master starts once serve listens (its first stderr line): frames sent
@@ -126,6 +142,15 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
             assert line, "serve ended before serving: " + "".join(early)
             early.append(line)
         time.sleep(0.3)
+        bus = [PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port)]
+        refused = subprocess.run(bus + ["compensate", "--duration", "1"], capture_output=True, text=True,
+                                 timeout=60, cwd=ROOT)
+        assert refused.returncode == 5 and "not homed" in refused.stderr and "stilldeck home" in refused.stderr, \
+            refused.stderr
+        homed = subprocess.run(bus + ["--json", "home"], capture_output=True, text=True, timeout=150, cwd=ROOT)
+        assert homed.returncode == 0, homed.stderr
+        hres = json.loads(homed.stdout)
+        assert all(abs(r["position_um"]) < 1000 and r["home_count_repeat"] in (-1, 0, 1) for r in hres["nodes"]), hres
         comp = subprocess.Popen([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
                                  "compensate", "--ramp-s", "0.5", "--settle-s", "0.3", "--max-s", "30"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
@@ -163,14 +188,17 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
           [w["compute_ms"] for w in win], "mean", summary["chunk_compute_mean_ms"])
 
 
-def test_lockstep_deterministic_and_robust_to_injected_faults(regular_runs):
+def test_lockstep_deterministic_and_robust_to_injected_faults():
     import random as _random
     from stilldeck_emu import scenarios, via_can
-    _, clean, _ = regular_runs
-    again, s_again = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=3.0, progress=False)
+    clean = via_can.run(scenarios.make_scenario("regular"), "pid", sim_config=_ideal(), duration_s=3.0,
+                        progress=False)[0].to_json()
+    again, s_again = via_can.run(scenarios.make_scenario("regular"), "pid", sim_config=_ideal(), duration_s=3.0,
+                                 progress=False)
     assert again.to_json()["rmse"] == clean["rmse"]                 # same seed, same numbers
     rng = _random.Random(3)
-    res, s = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=3.0, progress=False,
+    res, s = via_can.run(scenarios.make_scenario("regular"), "pid", sim_config=_ideal(), duration_s=3.0,
+                         progress=False,
                          loss=lambda fr, who: fr.can_id != 0x080 and rng.random() < 0.01, errors=0.01)
     d = res.to_json()
     assert s["can"]["lost_frames"] > 30 and s["can"]["error_frames"] > 30
@@ -202,15 +230,18 @@ def test_lost_syncs_ride_through_until_five_in_a_row():
     it in its EMCY or the next TPDO1, whichever comes first, and stops with
     that reason."""
     from stilldeck_emu import scenarios, via_can
-    clean, _ = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=2.0, progress=False)
+    clean, _ = via_can.run(scenarios.make_scenario("regular"), "pid", sim_config=_ideal(), duration_s=2.0,
+                           progress=False)
     for count in (1, 4):
-        res, s = via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=2.0, progress=False,
+        res, s = via_can.run(scenarios.make_scenario("regular"), "pid", sim_config=_ideal(), duration_s=2.0,
+                             progress=False,
                              loss=_lose_syncs(200, count))
         assert s["can"]["lost_frames"] == count
         for k in ("heave_mm", "roll_deg", "pitch_deg"):
             assert res.to_json()["rmse"][k] < 2.0 * clean.to_json()["rmse"][k] + 0.02, (count, k)
     with pytest.raises(RuntimeError, match="(left OPERATION ENABLED: QUICK STOP ACTIVE.*|sent )EMCY 0x8100"):
-        via_can.run(scenarios.make_scenario("regular"), "pid", duration_s=2.0, progress=False,
+        via_can.run(scenarios.make_scenario("regular"), "pid", sim_config=_ideal(), duration_s=2.0,
+                             progress=False,
                     loss=_lose_syncs(200, 5))
 
 
@@ -246,7 +277,7 @@ def _big_slow_sea():
 
 def test_sea_beyond_the_stroke_over_can_runs_without_fault_inside_the_soft_limits():
     from stilldeck_emu import via_can
-    res, s = via_can.run(_big_slow_sea(), "pid", duration_s=6.0, progress=False)
+    res, s = via_can.run(_big_slow_sea(), "pid", sim_config=_ideal(), duration_s=6.0, progress=False)
     d = res.to_json()
     env = s["can"]["master"]["envelope"]
     assert d["faults"] == [0] * 6, d["faults"]
@@ -271,7 +302,7 @@ def _run_with_event(event, duration_s=2.2):
     scen = scenarios.make_scenario("regular")
     # the reference engine: the events hook Python per-port receive callbacks (the C bus serves the nodes itself)
     loop = via_can.CanLoop(scen, chunk_s=0.001, engine="reference")
-    cfg = SimConfig()
+    cfg = SimConfig(plant=PlantConfig.preset("ideal"))     # about the bus, not the plant
     cfg.chunk_s = 0.001
     sent = []
     inner = loop.master.send
@@ -364,7 +395,7 @@ def test_master_rides_through_isolated_losses_of_its_own_frames():
             return
         deliver(cid, data, t)
     loop.master.on_frame = lossy
-    cfg = SimConfig()
+    cfg = SimConfig(plant=PlantConfig.preset("ideal"))     # about the bus, not the plant
     cfg.chunk_s = 0.001
     sim = Simulation(scen, "pid", config=cfg, drive_factory=loop.nodes.drive_factory, setpoint_source=loop,
                      fw=loop.fw)
@@ -441,7 +472,7 @@ def test_realtime_one_master_at_a_time_and_every_exit_hands_back():
     the path under test is tried again (up to 3 times)."""
     port = 42000 + random.randrange(3000)
     serve = subprocess.Popen([PY, "-m", "stilldeck_emu.cli", "serve", "-i", "udp_multicast", "--port", str(port),
-                              "--duration", "580", "--scenario", "regular", "--quiet"],
+                              "--duration", "580", "--scenario", "regular", "--quiet", "--ideal-plant"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     listener = _Listener(port)
 
