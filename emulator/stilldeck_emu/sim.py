@@ -1071,11 +1071,14 @@ class Simulation:
         """Run the plant (drives ticked, no log) from its present time to t_end:
         for a pre-roll before t = 0 (CanLoop.start), in steps of platform steps."""
         c = self.cfg
-        n = int(round((t_end - self.state.t_s) * c.current_hz / c.plat_div)) * c.plat_div
-        if n <= 0:
-            return
-        self._ensure_deck(t_end)
-        self._run_ticks(n, None, 0, self._deck_table, 1.0 / c.deck_hz)
+        span = 0.5 * self.DECK_BLOCK_S          # the deck table covers DECK_BLOCK_S from its start
+        while True:
+            t_to = min(t_end, self.state.t_s + span)
+            n = int(round((t_to - self.state.t_s) * c.current_hz / c.plat_div)) * c.plat_div
+            if n <= 0:
+                return
+            self._ensure_deck(t_to)
+            self._run_ticks(n, None, 0, self._deck_table, 1.0 / c.deck_hz)
 
     def plant_truth(self):
         """The plant's values now (what commissioning has to identify), per leg:

@@ -133,10 +133,12 @@ def test_via_can_run_identical_on_both_engines(scenario):
     """run --via-can with the C bus (firmware nodes served in C) and with the
     reference bus: bit-identical top pose, legs and bus figures."""
     from stilldeck_emu import scenarios, via_can
+    from stilldeck_emu.plant import PlantConfig
+    from stilldeck_emu.sim import SimConfig
     out = {}
-    for engine in ("fast", "reference"):
+    for engine in ("fast", "reference"):      # the ideal plant: about the bus engines, no homing pre-roll
         res, summary = via_can.run(scenarios.make_scenario(scenario), "pid", duration_s=2.0, progress=False,
-                                   engine=engine)
+                                   engine=engine, sim_config=SimConfig(plant=PlantConfig.preset("ideal")))
         out[engine] = (res, summary)
     (a, sa), (b, sb) = out["fast"], out["reference"]
     assert a.top.shape[0] >= 1999

@@ -7,6 +7,7 @@ import sys
 import pytest
 
 from stilldeck_emu import regimes
+from stilldeck_emu.plant import PlantConfig
 from stilldeck_emu.reference.control import BP_GRAD_CONSISTENT
 
 PAPER_PID_REGULAR_HEAVE_MM = 4.009
@@ -18,7 +19,7 @@ RUN_S = 8.0                 # metrics from 2 s on: ~3 periods of the 2.1 s sine
 def _paper_run(controller, case="regular", scale=None, duration=RUN_S):
     from stilldeck_emu.scenarios import make_scenario
     from stilldeck_emu.sim import SimConfig, Simulation
-    cfg = SimConfig()
+    cfg = SimConfig(plant=PlantConfig.preset("ideal"))     # the paper's figures: an ideal simulated plant
     source = regimes.configure("paper", cfg)
     if scale is not None:               # another loop-unit reading of the same gains
         from stilldeck_emu import fw
@@ -94,7 +95,8 @@ def test_paper_regime_config():
 def test_paper_setpoints_need_one_chunk_per_sample():
     from stilldeck_emu.scenarios import make_scenario
     from stilldeck_emu.sim import PaperSetpoints, SimConfig, Simulation
-    sim = Simulation(make_scenario("regular"), "pid", config=SimConfig(), setpoint_source=PaperSetpoints())
+    sim = Simulation(make_scenario("regular"), "pid", config=SimConfig(plant=PlantConfig.preset("ideal")),
+                     setpoint_source=PaperSetpoints())
     with pytest.raises(ValueError, match="one chunk per sample"):
         sim.run(0.1, progress=False)
 

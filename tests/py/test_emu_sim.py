@@ -39,6 +39,13 @@ class _Estimator:
         return tuple(bb + vv * t_ahead for bb, vv in zip(b, v)) + tuple(v)
 
 
+def _ideal():
+    """The ideal plant, pinned where a test is about something else (no brakes, no homing pre-roll)."""
+    from stilldeck_emu.plant import PlantConfig
+    from stilldeck_emu.sim import SimConfig
+    return SimConfig(plant=PlantConfig.preset("ideal"))
+
+
 class LocalSine(LocalDeck):
     """The local deck motion (emu_helpers.LocalDeck) with an ideal sensor and a linear estimator."""
 
@@ -51,8 +58,9 @@ class LocalSine(LocalDeck):
 
 def test_compensation_cuts_the_deviation(libs):
     from stilldeck_emu.sim import Simulation
-    res = Simulation(LocalSine(), "pid", seed=0).run(4.0, progress=False)
+    res = Simulation(LocalSine(), "pid", seed=0).run(4.0, progress=False)      # the default (non-ideal) plant
     m = res.metrics()
+    assert res.regime == "nonideal" and res.preroll["homing_s"] > 0 and not res.preroll.get("homing_error")
     assert res.faults == [0] * 6
     for key in ("heave_mm", "roll_deg", "pitch_deg"):
         assert m["rmse"][key] < m["uncompensated_rmse"][key] / 20, (key, m)
@@ -66,7 +74,8 @@ def test_reproducible_for_a_seed(libs):
     from stilldeck_emu.sim import Simulation
 
     def once(seed):
-        r = Simulation(make_scenario("irregular-noise", seed=seed), "bppid", seed=seed).run(1.5, progress=False)
+        r = Simulation(make_scenario("irregular-noise", seed=seed), "bppid", seed=seed,
+                       config=_ideal()).run(1.5, progress=False)
         return r.to_json(), r.top
 
     a, ta = once(3)
@@ -123,7 +132,7 @@ def test_unpowered_platform_settles_on_the_end_stops(libs):
                 setattr(d, k, getattr(d, k) * 0.0)
             return d
 
-    res = Simulation(Still(), "pid", setpoint_source=Off()).run(10.0, progress=False)
+    res = Simulation(Still(), "pid", setpoint_source=Off(), config=_ideal()).run(10.0, progress=False)   # no brakes
     # terminal sinking speed near neutral: shaft torque k f balances B omega -> l_dot = k^2 f / B
     from stilldeck_emu import stewart
     dyn = stewart.PlatformDynamics()

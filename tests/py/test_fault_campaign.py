@@ -52,7 +52,8 @@ def _loop_run(duration, event=None, t_event=0.5):
     from stilldeck_emu.sim import SimConfig, Simulation
     scen = scenarios.make_scenario("regular")
     loop = via_can.CanLoop(scen, chunk_s=0.001, raise_on_fault=False)
-    cfg = SimConfig()
+    from stilldeck_emu.plant import PlantConfig
+    cfg = SimConfig(plant=PlantConfig.preset("ideal"))
     cfg.chunk_s = 0.001
     log = []
     loop.bus.taps.append(lambda d: log.append((d.t_start, d.sender, d.frame.can_id)))

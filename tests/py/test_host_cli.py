@@ -52,7 +52,7 @@ def one_line_error(p, code, *needles):
 # ---- no emulator needed -------------------------------------------------------
 
 COMMANDS = ("scan", "nmt", "sdo", "state", "mode", "move", "tune", "monitor", "log", "plot", "version", "faults",
-            "commission", "params", "compensate")
+            "commission", "home", "params", "compensate")
 
 
 def test_help_everywhere(capsys):
