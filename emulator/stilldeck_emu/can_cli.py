@@ -111,10 +111,23 @@ def register(subparsers):
                    "image, version 0.0.0-emu); downloads over 0x1F50 go into the other slot")
     p.add_argument("--cut-power", type=_cut, action="append", metavar="NODE:BYTES",
                    help="cut that node's power at byte BYTES of a program download (back after 1 s)")
+    p.add_argument("--param-store", type=_store_dir, default="ram", metavar="DIR|ram|none",
+                   help="each node's parameter store (0x1010 save / 0x1011 load): ram (default: kept while serve "
+                   "runs, across a node's power cycle), a directory (DIR/node<N>.nvm: kept across serve runs) or "
+                   "none (0x1010 aborts 0x08000020, as a drive without one)")
     from .vessel_cli import add_vessel_options
     add_vessel_options(p, default_note="table2-bem, the most faithful")
     p.set_defaults(func=cmd_serve)
     return p
+
+
+def _store_dir(text):
+    import os
+    if text in ("ram", "none"):
+        return None if text == "none" else "ram"
+    if not os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"not a directory: {text!r} (or ram, none)")
+    return text
 
 
 def add_via_can_option(parser):

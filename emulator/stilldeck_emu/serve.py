@@ -55,12 +55,12 @@ class _Stop:
 def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenario="regular", seed=0,
           bitrate=1_000_000, port=None, duration_s=None, status_s=1.0, chunk_s=CHUNK_S, sensor="ideal",
           quiet=False, stop=None, ready=None, rt_priority=True, vessel=None, vessel_rao=None, plant=None,
-          events=(), firmware=None, cut_power=None) -> dict:
+          events=(), firmware=None, cut_power=None, param_store="ram") -> dict:
     """plant: a plant.PlantConfig or a regime name (default plant.DEFAULT_PLANT);
     events: sim.PlantEvent list (times from the start of serving);
     firmware: image or update bundle (bytes) in every node's emulated flash (default: a placeholder
     image "0.0.0-emu"); cut_power: {node: n} cuts that node's power at byte n of a program download
-    (stilldeck_emu.flash)."""
+    (stilldeck_emu.flash); param_store: "ram", a directory or None (via_can.FirmwareNodes)."""
     from .plant import DEFAULT_PLANT, PlantConfig
     from .scenarios import make_scenario
     from .vessel import DEFAULT_FAITHFUL
@@ -78,7 +78,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
     pacer = Pacer()
     bus = make_bus(bitrate, "realtime", seed=seed, pacer=pacer, load_window_s=1.0)   # the C bus unless
     # STILLDECK_CAN_ENGINE=reference
-    fwnodes = FirmwareNodes(bus, fw, nodes)
+    fwnodes = FirmwareNodes(bus, fw, nodes, param_store=param_store)
     from .flash import FlashSet
     fwnodes.flash = FlashSet(ffi, lib, nodes, firmware, cut_power)
 
@@ -269,6 +269,7 @@ def serve(interface="virtual", channel=None, *, nodes=(1, 2, 3, 4, 5, 6), scenar
         "bus_load": round(bs["bus_load"], 4), "bus_frames": bs["frames"], "gateway": gw.stats(),
         "node_rx_dropped": fwnodes.rx_dropped, "brake_events": brake_events, "windows": windows,
         "flash": fwnodes.flash.summary(),
+        "param_store": {"where": param_store or "none", "status": {str(n): v for n, v in fwnodes.store_status.items()}},
         "flash_events": [{"t_s": None if t_ is None else round(t_, 3), "node": n_, "what": w_, "detail": d_}
                          for t_, n_, w_, d_ in fwnodes.flash.events],
     }
@@ -289,6 +290,6 @@ def main_serve(args) -> int:
                 bitrate=args.bitrate, port=args.port, duration_s=args.duration, sensor=args.sensor,
                 quiet=args.quiet, vessel=getattr(args, "vessel", None), vessel_rao=getattr(args, "vessel_rao", None),
                 plant=plant_config(args), firmware=args.firmware.read_bytes() if args.firmware else None,
-                cut_power=dict(args.cut_power or []))
+                cut_power=dict(args.cut_power or []), param_store=args.param_store)
     print(json.dumps(res))
     return 1 if res["plant_error"] else 0

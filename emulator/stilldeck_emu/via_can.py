@@ -47,7 +47,11 @@ class FirmwareNodes:
     filter, sd_node_rx, sd_node_process, transmit ring: the same steps as the
     Python path here, which the reference bus uses)."""
 
-    def __init__(self, bus: CanBus, fw, node_ids=(1, 2, 3, 4, 5, 6), filter: bool = True):
+    # the parameter store: two 16 KiB banks per node, as the target's flash
+    # sectors 2 and 3 (firmware/port/stm32f405/port_f405.h)
+    STORE_BANK = 0x4000
+
+    def __init__(self, bus: CanBus, fw, node_ids=(1, 2, 3, 4, 5, 6), filter: bool = True, param_store="ram"):
         self.bus = bus
         self.native = hasattr(bus, "attach_firmware")
         self.filter = filter
@@ -64,6 +68,17 @@ class FirmwareNodes:
         self.silent = set()        # node-IDs without power: neither receive nor process
         self._cfgs = {}
         self.flash = None          # flash.FlashSet: emulated flash + bootloader per node (serve)
+        # parameter store per node (0x1010 / 0x1011, node_store.c) on the host
+        # library's NVM (sd_host_nvm): "ram" (kept across the node's reboots in
+        # this process), a directory (file DIR/node<N>.nvm per node: kept across
+        # runs), or None (no store: 0x1010 aborts 0x08000020)
+        self.param_store = param_store
+        self._stores = {}
+        self.store_status = {}     # node-ID -> SD_STORE_* at its last start (0x2015:1)
+        if param_store not in (None, "ram"):
+            import os
+            if not os.path.isdir(param_store):
+                raise ValueError(f"parameter store directory {param_store!r} does not exist")
 
     def set_powered(self, node_id, on):
         """A drive lost (on=False) or regained power (Simulation.power_listeners)."""
@@ -88,10 +103,30 @@ class FirmwareNodes:
             return False
         if self.flash is not None:
             self.flash.boot(self.nodes, node_id, self.nodes[node_id], self._cfgs[node_id], self.silent, self.t_last)
+            self._attach_store(node_id)
             return True
         if self.lib.sd_node_init(self.nodes[node_id], node_id, self._cfgs[node_id]) != self.lib.SD_OK:
             raise RuntimeError(f"sd_node_init failed for node {node_id} at its power-up")
+        self._attach_store(node_id)
         return True
+
+    def _attach_store(self, nid):
+        """Give node nid its parameter store (the stored set, if any, applies now)."""
+        if self.param_store is None or nid in self.silent:
+            return
+        ffi, lib = self.ffi, self.lib
+        if nid not in self._stores:
+            import os
+            nv = ffi.new("sd_host_nvm_t *")
+            mem = ffi.new("uint8_t[]", 2 * self.STORE_BANK)
+            path = b"" if self.param_store == "ram" else os.fsencode(os.path.join(self.param_store, f"node{nid}.nvm"))
+            if lib.sd_host_nvm_init(nv, mem, 2 * self.STORE_BANK, self.STORE_BANK, path) != 0:
+                raise RuntimeError(f"node {nid}: parameter store {path.decode()!r} cannot be read")
+            port = ffi.new("sd_port_t *")
+            lib.sd_host_nvm_port(nv, port)
+            self._stores[nid] = (nv, mem, port)
+        self.store_status[nid] = int(lib.sd_node_set_param_store(self.nodes[nid], self._stores[nid][2], 0,
+                                                                 self.STORE_BANK))
 
     def drive_factory(self, leg, cfg):
         """For Simulation(drive_factory=...): the drive inside node ``leg``."""
@@ -112,6 +147,7 @@ class FirmwareNodes:
             # from Python, where the flash model sees their frames and power cuts
             self.native = False
             self.flash.boot(self.nodes, leg, node, cfg, self.silent)
+        self._attach_store(leg)
         if self.native:
             self.ports[leg] = self.bus.attach_firmware(f"drive{leg}", node, leg, fw_ffi=ffi, filter=self.filter,
                                                        max_queue=256)

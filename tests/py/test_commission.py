@@ -100,3 +100,33 @@ def test_a_drive_left_enabled_by_another_master_is_refused():
     with pytest.raises(StillDeckError, match="node 1 is OPERATION ENABLED: another master"):
         Commissioner(link).commission(1)
     assert link.read(1, 0x6041, 0, "<H") & 0x6F == 0x27       # left as it was: not ours to stop
+
+
+def test_lockstep_nodes_store_parameters_across_a_power_cycle():
+    """The emulated nodes have the firmware's parameter store (the host library's
+    NVM, two 16 KiB banks per node): 0x1010 "save" is accepted (no 0x08000020
+    abort), the stored set survives the drive's power cycle, 0x1011 "load"
+    brings the defaults back at the next one."""
+    sim, loop = cf.bench(3, plant=PlantConfig.preset("ideal"))
+    from stilldeck.commission import SAVE_SIGNATURE
+    from stilldeck_emu.lockstep_sdo import LockstepSdo
+    link = LockstepSdo(loop.bus, loop.nodes, sim, sim.state.t_s)
+    loop.bus.now = loop.bus.free_at = sim.state.t_s
+    assert loop.nodes.store_status[2] == 1                         # attached, defaults
+    link.write(2, 0x607C, 0, "<i", -87_654)
+    link.write(2, 0x1010, 1, "<I", SAVE_SIGNATURE)
+    link.write(3, 0x607C, 0, "<i", -11_111)                        # node 3: changed, not stored
+    for leg in (2, 3):
+        sim.inject_power_loss(leg)
+    link.sleep(0.05)
+    for leg in (2, 3):
+        sim.inject_power_restore(leg)
+    link.sleep(0.3)
+    assert link.read(2, 0x607C, 0, "<i") == -87_654 and loop.nodes.store_status[2] == 2    # loaded
+    assert link.read(3, 0x607C, 0, "<i") == 0
+    link.write(2, 0x1011, 1, "<I", 0x64616F6C)                    # "load": defaults from the next start
+    sim.inject_power_loss(2)
+    link.sleep(0.05)
+    sim.inject_power_restore(2)
+    link.sleep(0.3)
+    assert link.read(2, 0x607C, 0, "<i") == 0

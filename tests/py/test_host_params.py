@@ -79,9 +79,7 @@ def test_params_save_load_dcf_and_json(two, tmp_path):
 @pytest.mark.timeout(600)
 def test_commission_in_real_time_over_udp_multicast():
     """serve's non-ideal plant, node 1: calibration and alignment through the
-    real bus interface (method 37: no homing motion). (serve's nodes have no
-    parameter store attached: there --save is refused by the drive,
-    0x08000020.)"""
+    real bus interface (method 37: no homing motion)."""
     s = Served(nodes="1", extra=("--plant", "nonideal"))
     try:
         p = sd("--json", "commission", "-n", "1", "--home-method", "37", "--timeout", "3",
