@@ -54,8 +54,11 @@ RETURN_SPEED_UM_S = 20_000
 
 def needs_homing(pc: PlantConfig):
     """A plant whose power-up stroke the drives cannot know (incremental
-    encoders, the leg anywhere in its travel): they home before CSP."""
-    return bool(pc.powerup_stroke or pc.powerup_strokes_mm is not None)
+    encoders, the leg anywhere in its travel) and whose brakes hold it before
+    t = 0 (the physics runs in the pre-roll): the drives home there before
+    CSP (method 5). Without brakes (a test plant) the legs would coast while
+    the drives wait: they keep method 37 (power-up = home)."""
+    return bool(pc.brakes and (pc.powerup_stroke or pc.powerup_strokes_mm is not None))
 
 
 def homing_preroll_s(cfg):

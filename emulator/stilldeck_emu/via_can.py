@@ -491,7 +491,7 @@ def run(scenario, controller="pid", *, seed=0, duration_s=10.0, sim_config=None,
     cfg = sim_config or SimConfig()
     cfg.chunk_s = chunk_s
     home = None
-    if needs_homing(cfg.plant) and cfg.plant.brakes:
+    if needs_homing(cfg.plant):
         # the legs stood anywhere at power-up: the drives home together over the
         # bus (stilldeck.commission.home_all) before the master's set-up; the
         # budget is the direct path's homing bound from the drive configuration
