@@ -427,8 +427,10 @@ def check_homed(link, nodes):
         try:
             if not link.read(n, 0x2014, 1, "<B"):
                 bad.append(n)
-        except (SdoAbort, NoNode):
+        except SdoAbort:
             continue
+        except NoNode:            # the master names the missing drives (one SDO timeout, not one per node)
+            break
     if bad:
         ns = ",".join(map(str, bad))
         raise StepFailed(f"node(s) {ns} not homed (0x2014:1 = 0: the position is not referenced since power-up); "

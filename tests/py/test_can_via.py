@@ -155,10 +155,15 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
                                  "compensate", "--ramp-s", "0.5", "--settle-s", "0.3", "--max-s", "30"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         time.sleep(3.5)
-        # watch the running master's PDOs from a third process
-        mon = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
-                              "monitor", "--passive", "--count", "2", "--period", "0.3"],
-                             capture_output=True, text=True, timeout=30, cwd=ROOT)
+        # watch the running master's PDOs from a third process (once it cycles: its
+        # start-up takes longer on a loaded machine)
+        for _ in range(20):
+            mon = subprocess.run([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
+                                  "monitor", "--passive", "--count", "2", "--period", "0.3"],
+                                 capture_output=True, text=True, timeout=30, cwd=ROOT)
+            if mon.returncode == 0 or comp.poll() is not None:
+                break
+            time.sleep(0.5)
         time.sleep(3.0)
         comp.send_signal(signal.SIGINT)              # Ctrl-C: ramp out, settle at neutral, switch off
         comp_out, comp_err = comp.communicate(timeout=40)
