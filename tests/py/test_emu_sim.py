@@ -105,7 +105,7 @@ def test_extension_points(libs):
             super().__init__(*a, **k)
 
     sim = _Sim(LocalSine(), "bppid", drive_factory=factory, setpoint_source=Hold(),
-               on_chunk=lambda s, t: chunks.append(t))
+               on_chunk=lambda s, t: chunks.append(t), config=_ideal())      # legs at mid-stroke from power-up
     res = sim.run(1.0, progress=False)
     assert [m[0] for m in made] == [1, 2, 3, 4, 5, 6]
     assert len(chunks) == 200 and chunks[-1] == pytest.approx(1.0)
