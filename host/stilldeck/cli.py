@@ -103,6 +103,7 @@ def cmd_compensate(args, conn):
     except ValueError as e:
         raise BadArgument(str(e)) from None
     check_homed(ConnLink(conn), args.nodes)        # never home legs unannounced: refuse (stilldeck home)
+    conn.close()             # the SDO network's notifier would take the master's frames: a fresh bus for it
     stats = run_master(master, conn.bus(), max_s=args.max_s)
     env = stats.get("envelope") or {}
     if env.get("saturated_cycles"):
