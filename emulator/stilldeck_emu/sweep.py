@@ -112,11 +112,21 @@ def _names(valid, what):
 
 
 def _defaults(args):
-    """The single-valued inputs every point shares unless --points gives them."""
-    from .plant import DEFAULT_PLANT
+    """The single-valued inputs every point shares unless --points gives them
+    (plant None: resolved per point by _resolve_plant)."""
     return {"scenario": args.scenario, "duration_s": float(args.duration),
-            "plant": args.plant or DEFAULT_PLANT, "plant_seed": args.plant_seed, "sensor": args.sensor,
+            "plant": args.plant, "plant_seed": args.plant_seed, "sensor": args.sensor,
             "vessel": args.vessel or "paper", "envelope_policy": args.envelope_policy}
+
+
+def _resolve_plant(p):
+    """A point without a plant runs where `stilldeck-emu run` would
+    (cli.plant_config): the paper regime on the ideal plant, the others on
+    DEFAULT_PLANT; the table records the resolved name."""
+    if p.get("plant") is None:
+        from .plant import DEFAULT_PLANT
+        p["plant"] = "ideal" if p.get("setpoints") == "paper" else DEFAULT_PLANT
+    return p
 
 
 GRID_AXES = (("heading_deg", "heading"), ("hs_m", "hs"), ("tp_s", "tp"), ("speed_mps", "speed"),
@@ -141,7 +151,7 @@ def grid_points(args):
             p = dict(base)
             for (field, _), v in zip(axes, combo):
                 p[field] = float(v) if field.endswith(("_m", "_s", "_deg", "_mps")) else v
-            yield p
+            yield _resolve_plant(p)
     return gen(), total
 
 
@@ -222,7 +232,7 @@ def read_points(path, args):
             if v is None or (isinstance(v, str) and not v.strip() and field != "plant_seed"):
                 continue          # an empty cell: the option's value
             p[field] = _coerce(field, v, where)
-        points.append(p)
+        points.append(_resolve_plant(p))
     return points
 
 

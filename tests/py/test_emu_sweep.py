@@ -64,7 +64,8 @@ def test_grid_ranges_include_both_ends_and_keys_are_unique():
     p = pts[0]
     assert sweep.point_key(p) == sweep.point_key(dict(p))
     assert sweep.point_key(p) != sweep.point_key(dict(p, duration_s=p["duration_s"] + 1))
-    assert sweep.point_key(p) != sweep.point_key(dict(p, plant="nonideal"))
+    other = "ideal" if p["plant"] == "nonideal" else "nonideal"
+    assert sweep.point_key(p) != sweep.point_key(dict(p, plant=other))
 
 
 def test_points_file_csv_json_and_its_errors(tmp_path):
