@@ -85,8 +85,10 @@ serve_stop() {
 if command -v stilldeck-emu >/dev/null && command -v stilldeck >/dev/null; then
   step "stage 2: stilldeck-emu serve on $CH"
   candump_start stage2 || fail=1
-  # --duration is only a backstop: the script stops it with SIGINT
-  stilldeck-emu serve --interface socketcan --channel "$CH" --nodes 1-6 --duration 120 \
+  # --duration is only a backstop: the script stops it with SIGINT. The ideal plant:
+  # this stage checks the socketcan path, and its legs need no homing (the default,
+  # non-ideal plant's homing is tested on the host: test_can_via, test_commission)
+  stilldeck-emu serve --interface socketcan --channel "$CH" --nodes 1-6 --duration 120 --ideal-plant \
       > "$OUT/serve.json" 2> "$OUT/serve.err" &
   SERVE_PID=$!
   ready=0
