@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from host_helpers import validate
 from stilldeck_emu.plant import PlantConfig
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -149,7 +150,7 @@ def test_realtime_serve_and_compensate_hold_the_platform_still():
             refused.stderr
         homed = subprocess.run(bus + ["--json", "home"], capture_output=True, text=True, timeout=150, cwd=ROOT)
         assert homed.returncode == 0, homed.stderr
-        hres = json.loads(homed.stdout)
+        hres = validate(homed.stdout, "home")
         assert all(abs(r["position_um"]) < 1000 and r["home_count_repeat"] in (-1, 0, 1) for r in hres["nodes"]), hres
         comp = subprocess.Popen([PY, "-m", "stilldeck.cli", "-i", "udp_multicast", "--port", str(port), "--json",
                                  "compensate", "--ramp-s", "0.5", "--settle-s", "0.3", "--max-s", "30"],
