@@ -134,6 +134,30 @@ class Commissioner:
                                  f"(statusword 0x{sw:04X}, {cia402.describe(sw)}; {self._detail(n)})")
             self.link.sleep(self.POLL_S)
 
+    def _wait_all(self, nodes, done, timeout_s, step, failed=None):
+        """_wait for several drives moving together: every pass reads every
+        drive still pending, so a fault (or failed(sw), e.g. a homing error) on
+        any of them fails the step at once, not after the drives before it have
+        finished. Returns {node: sw}."""
+        deadline = self.link.now() + timeout_s
+        pending, sws = list(nodes), {}
+        while True:
+            for n in list(pending):
+                sw = self._sw(n)
+                if cia402.state_of(sw) in ("FAULT", "FAULT REACTION ACTIVE") or (failed and failed(sw)):
+                    raise self._fault(n, step)
+                if done(sw):
+                    sws[n] = sw
+                    pending.remove(n)
+            if not pending:
+                return sws
+            if self.link.now() > deadline:
+                n = pending[0]
+                sw = self._sw(n)
+                raise StepFailed(f"node {n}: {step} not finished within {timeout_s:g} s "
+                                 f"(statusword 0x{sw:04X}, {cia402.describe(sw)}; {self._detail(n)})")
+            self.link.sleep(self.POLL_S)
+
     # ---- one drive --------------------------------------------------------------
     def commission(self, n) -> dict:
         """Commission node n; returns its result. Raises StillDeckError (the
@@ -317,8 +341,7 @@ def home_all(link, nodes, *, switch_edge_um=SWITCH_EDGE_UM, return_speed_um_s=RE
     moved = []
 
     def wait_all(done, timeout_s, step):
-        for n in nodes:
-            c._wait(n, done, timeout_s - (link.now() - t_step), step)
+        c._wait_all(nodes, done, timeout_s - (link.now() - t_step), step)
 
     def home(step):
         for n in nodes:
@@ -328,11 +351,8 @@ def home_all(link, nodes, *, switch_edge_um=SWITCH_EDGE_UM, return_speed_um_s=RE
         fast = min(max(1, link.read(n, 0x6099, 1, "<I")) for n in nodes)
         slow = min(max(1, link.read(n, 0x6099, 2, "<I")) for n in nodes)
         timeout = 2 * (220_000 / fast + 60_000 / slow) + 5.0
-        for n in nodes:
-            sw = c._wait(n, lambda s: bool(s & 0x2000) or (s & 0x1400) == 0x1400, timeout - (link.now() - t_h),
-                         step)
-            if sw & 0x2000:
-                raise c._fault(n, step)
+        c._wait_all(nodes, lambda s: (s & 0x1400) == 0x1400, timeout - (link.now() - t_h), step,
+                    failed=lambda s: bool(s & 0x2000))
         counts = {n: link.read(n, 0x2014, 3, "<I") for n in nodes}
         for n in nodes:
             c._cw(n, cia402.CW_ENABLE_OPERATION)

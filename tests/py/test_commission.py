@@ -130,3 +130,52 @@ def test_lockstep_nodes_store_parameters_across_a_power_cycle():
     sim.inject_power_restore(2)
     link.sleep(0.3)
     assert link.read(2, 0x607C, 0, "<i") == 0
+
+
+class _ScriptedLink:
+    """A link whose drives answer statuswords from a script (one per read), on
+    a clock that advances by each sleep: enough for Commissioner._wait_all."""
+
+    def __init__(self, script):
+        self.script = {n: list(sws) for n, sws in script.items()}
+        self.t = 0.0
+        self.reads = []
+
+    def now(self):
+        return self.t
+
+    def sleep(self, dt):
+        self.t += dt
+
+    def read(self, n, index, sub, fmt):
+        if index != 0x6041:
+            return 0
+        self.reads.append((round(self.t, 3), n))
+        sws = self.script[n]
+        return sws.pop(0) if len(sws) > 1 else sws[0]
+
+
+def test_homing_together_fails_at_once_when_any_drive_faults():
+    """Legs homing together: a fault on the last drive stops the step at its
+    first poll, while the first drive is still moving (a wait drive by drive
+    would have waited the first one out: the others retract while one is braked)."""
+    from stilldeck.commission import Commissioner, StepFailed
+    moving, fault, homed = 0x0237, 0x0218, 0x1637
+    link = _ScriptedLink({1: [moving] * 1000 + [homed], 2: [moving, moving, fault]})
+    c = Commissioner(link)
+    with pytest.raises(StepFailed, match="node 2: homing failed"):
+        c._wait_all([1, 2], lambda s: (s & 0x1400) == 0x1400, 60.0, "homing",
+                    failed=lambda s: bool(s & 0x2000))
+    assert link.t < 0.1                                     # three passes of 20 ms, not 1000
+    homing_error = 0x2000 | moving
+    link = _ScriptedLink({1: [moving], 2: [homing_error]})
+    with pytest.raises(StepFailed, match="node 2"):
+        Commissioner(link)._wait_all([1, 2], lambda s: (s & 0x1400) == 0x1400, 60.0, "homing",
+                                     failed=lambda s: bool(s & 0x2000))
+    assert link.t == 0.0
+    link = _ScriptedLink({1: [moving, homed], 2: [moving, moving, homed]})
+    assert Commissioner(link)._wait_all([1, 2], lambda s: (s & 0x1400) == 0x1400, 60.0, "homing") == \
+        {1: homed, 2: homed}
+    link = _ScriptedLink({1: [moving], 2: [homed]})
+    with pytest.raises(StepFailed, match="node 1: homing not finished within 0.5 s"):
+        Commissioner(link)._wait_all([1, 2], lambda s: (s & 0x1400) == 0x1400, 0.5, "homing")
