@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from stilldeck.commission import RETURN_SPEED_UM_S, SWITCH_EDGE_UM, _count_diff
 
 from . import plant as plantmod
 from . import stewart
@@ -44,12 +45,10 @@ from .stewart import HOME_HEIGHT_M, PlatformParams
 
 DEFAULT_VBUS_V = 310.0
 L0 = stewart.LEG_NEUTRAL_M
-# the legs' home switch edge, um of stroke (the plant's cam, stilldeck.commission)
-SWITCH_EDGE_UM = -90_000
 # homing pre-roll: the enable sequence (calibration, alignment, brake release)
-# takes 1.7 s, the return from the homes to mid-stroke runs at this mean speed
+# takes 1.7 s; the legs' home switch edge and the mean speed of the return to
+# mid-stroke are the host's (`stilldeck home` does the same over CAN)
 ENABLE_S = 3.0
-RETURN_SPEED_UM_S = 20_000
 
 
 def needs_homing(pc: PlantConfig):
@@ -803,8 +802,7 @@ class Simulation:
             second = home_all("homing 2")
         pre["homing_s"] = round(self.state.t_s - t0, 3)
         if first is not None and second is not None:
-            pre["home_count_repeat"] = [((b - a + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
-                                        for (a, _), (b, _) in zip(first, second)]
+            pre["home_count_repeat"] = [_count_diff(b, a) for (a, _), (b, _) in zip(first, second)]
             pre["home_offset_um"] = [SWITCH_EDGE_UM + dist for _, dist in first]
             t1 = self.state.t_s
             self._return_to_mid(drives, lim)
