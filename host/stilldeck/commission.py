@@ -121,18 +121,7 @@ class Commissioner:
 
     def _wait(self, n, done, timeout_s, step):
         """Poll the statusword until done(sw) is true; FAULT or the timeout fail the step."""
-        deadline = self.link.now() + timeout_s
-        while True:
-            sw = self._sw(n)
-            state = cia402.state_of(sw)
-            if state in ("FAULT", "FAULT REACTION ACTIVE"):
-                raise self._fault(n, step)
-            if done(sw):
-                return sw
-            if self.link.now() > deadline:
-                raise StepFailed(f"node {n}: {step} not finished within {timeout_s:g} s "
-                                 f"(statusword 0x{sw:04X}, {cia402.describe(sw)}; {self._detail(n)})")
-            self.link.sleep(self.POLL_S)
+        return self._wait_all([n], done, timeout_s, step)[n]
 
     def _wait_all(self, nodes, done, timeout_s, step, failed=None):
         """_wait for several drives moving together: every pass reads every
@@ -143,19 +132,17 @@ class Commissioner:
         pending, sws = list(nodes), {}
         while True:
             for n in list(pending):
-                sw = self._sw(n)
+                sw = sws[n] = self._sw(n)
                 if cia402.state_of(sw) in ("FAULT", "FAULT REACTION ACTIVE") or (failed and failed(sw)):
                     raise self._fault(n, step)
                 if done(sw):
-                    sws[n] = sw
                     pending.remove(n)
             if not pending:
                 return sws
             if self.link.now() > deadline:
                 n = pending[0]
-                sw = self._sw(n)
                 raise StepFailed(f"node {n}: {step} not finished within {timeout_s:g} s "
-                                 f"(statusword 0x{sw:04X}, {cia402.describe(sw)}; {self._detail(n)})")
+                                 f"(statusword 0x{sws[n]:04X}, {cia402.describe(sws[n])}; {self._detail(n)})")
             self.link.sleep(self.POLL_S)
 
     # ---- one drive --------------------------------------------------------------
